@@ -1,0 +1,1 @@
+"""cocarry application layer: CLI, headless session loop, viser UI, rerun telemetry, experiments."""

@@ -1,0 +1,1 @@
+"""Static assets served or shown by the app (help text, screenshot)."""

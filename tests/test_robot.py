@@ -88,7 +88,7 @@ def test_home_posture_is_a_carrying_posture() -> None:
 
 
 def test_rest_holds_still_and_ft_reads_hand_weight() -> None:
-    """With zero commanded velocity the robot holds still; the F/T sensor reads the hand's weight."""
+    """Zero commanded velocity holds still; the F/T sensor reads the hand's weight."""
     model = mujoco.MjModel.from_xml_path(str(ROBOT_SCENE_XML))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
@@ -106,7 +106,8 @@ def test_rest_holds_still_and_ft_reads_hand_weight() -> None:
     hand_mass = model.body_subtreemass[model.body("hand").id]
     R = data.site("ft_site").xmat.reshape(3, 3)
     f_world = R @ data.sensor("ft_force").data
-    np.testing.assert_allclose(f_world, [0, 0, hand_mass * 9.81], rtol=0, atol=0.01 * 9.81 * hand_mass)
+    weight = hand_mass * 9.81
+    np.testing.assert_allclose(f_world, [0, 0, weight], rtol=0, atol=0.01 * weight)
 
 
 def test_velocity_command_is_followed_without_lag() -> None:

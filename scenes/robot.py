@@ -123,8 +123,8 @@ def load_robot_model() -> mujoco.MjModel:
 
 def home_qpos(model: mujoco.MjModel | None = None) -> np.ndarray:
     """The robot's ``home`` keyframe (carrying posture, ``q_def``) [m, rad], Shape (9,)."""
-    model = load_robot_model() if model is None else model
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    m = load_robot_model() if model is None else model
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
     if key < 0:
         raise ValueError("model has no 'home' keyframe")
-    return model.key_qpos[key, : len(ROBOT_JOINTS)].copy()
+    return m.key_qpos[key, : len(ROBOT_JOINTS)].copy()

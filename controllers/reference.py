@@ -59,6 +59,11 @@ __all__ = [
 ]
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
 def quat_wxyz_to_matrix(quat_wxyz: npt.ArrayLike) -> np.ndarray:
     """Rotation matrix of a unit quaternion (normalised first).
 
@@ -376,8 +381,8 @@ class ReferenceGenerator:
         self._win_adm = SlidingWindowIntegral(self._params.window_s, 3, dt)
         self._win_h = SlidingWindowIntegral(self._params.window_s, 3, dt)
         self._p_d = [0.0, 0.0, 0.0]
-        self._quat_d = np.array([1.0, 0.0, 0.0, 0.0])
-        self._R_d = np.eye(3)
+        self._quat_d = _read_only(np.array([1.0, 0.0, 0.0, 0.0]))
+        self._R_d = _read_only(np.eye(3))
         self._alpha = 0.0
         self._disp_adm = 0.0
         self._disp_h = 0.0
@@ -420,13 +425,13 @@ class ReferenceGenerator:
 
     @property
     def quat_wxyz_d(self) -> np.ndarray:
-        """Reference orientation (held since reset), wxyz, Shape (4,) (a copy)."""
-        return self._quat_d.copy()
+        """Reference orientation (held since reset), wxyz, Shape (4,) (read-only, shared)."""
+        return self._quat_d
 
     @property
     def R_world_d(self) -> np.ndarray:  # noqa: N802 (frame names per CONVENTIONS)
-        """Reference orientation as a matrix, Shape (3, 3) (a copy)."""
-        return self._R_d.copy()
+        """Reference orientation as a matrix, Shape (3, 3) (read-only, shared)."""
+        return self._R_d
 
     # ------------------------------------------------------------------ configuration
     def set_params(self, params: ReferenceParams) -> None:
@@ -456,9 +461,9 @@ class ReferenceGenerator:
         p = np.asarray(p_world_d, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"p_world_d must be 3 finite values [m], got {p_world_d!r}")
-        self._R_d = quat_wxyz_to_matrix(quat_wxyz_d)
+        self._R_d = _read_only(quat_wxyz_to_matrix(quat_wxyz_d))
         q = np.asarray(quat_wxyz_d, dtype=float)
-        self._quat_d = q / np.linalg.norm(q)
+        self._quat_d = _read_only(q / np.linalg.norm(q))
         self._p_d = p.tolist()
         self._win_adm.reset()
         self._win_h.reset()
@@ -477,8 +482,8 @@ class ReferenceGenerator:
         self._win_adm.set_window(self._params.window_s)
         self._win_h.set_window(self._params.window_s)
         self._p_d = list(other._p_d)
-        self._quat_d = other._quat_d.copy()
-        self._R_d = other._R_d.copy()
+        self._quat_d = other._quat_d  # read-only: safe to share
+        self._R_d = other._R_d
         self._alpha = other._alpha
         self._disp_adm = other._disp_adm
         self._disp_h = other._disp_h

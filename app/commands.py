@@ -1,0 +1,136 @@
+"""Commands the UI (or any client) sends to a running :class:`app.session.Session`.
+
+Commands are small frozen dataclasses put on a thread-safe queue with ``Session.submit`` and
+applied at the next step boundary, so the control loop never races with the browser. Values
+are validated when the session applies them; a bad value becomes a notice in the snapshot and
+the simulation keeps running.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+__all__ = [
+    "Command",
+    "Reset",
+    "SetAdmittance",
+    "SetController",
+    "SetDeformability",
+    "SetHandTarget",
+    "SetHumanArm",
+    "SetMocap",
+    "SetObject",
+    "SetPaused",
+    "SetReference",
+    "SetTrackingGain",
+    "Tare",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class SetHandTarget:
+    """Move the human hand's target (the gizmo) to ``p_world`` [m], Shape (3,)."""
+
+    p_world: tuple[float, float, float]
+
+    @staticmethod
+    def of(p: np.ndarray | list[float] | tuple[float, ...]) -> SetHandTarget:
+        """Build from any 3-sequence."""
+        x, y, z = (float(v) for v in p)
+        return SetHandTarget((x, y, z))
+
+
+@dataclasses.dataclass(frozen=True)
+class SetObject:
+    """Switch the carried object to a preset (``rigid``, ``partial``, ``rope``)."""
+
+    preset: str
+
+
+@dataclasses.dataclass(frozen=True)
+class SetDeformability:
+    """Set the continuous deformability ``d`` in [0, 1] (0 rigid ... 1 rope)."""
+
+    value: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SetController:
+    """Switch the controller (``aci`` or ``admittance``) without a jump in the reference."""
+
+    name: str
+
+
+@dataclasses.dataclass(frozen=True)
+class SetAdmittance:
+    """Admittance mass [kg] and damping [N·s/m] (same on every axis)."""
+
+    mass_kg: float
+    damping_ns_m: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SetReference:
+    """Reference-generator window ``W_l`` [s] and ``eps`` [m]."""
+
+    window_s: float
+    eps_m: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SetTrackingGain:
+    """Whole-body tracking gain ``K``: translational [1/s] and rotational [1/s] parts."""
+
+    k_translation: float
+    k_rotation: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SetHumanArm:
+    """Human arm impedance: stiffness [N/m] and damping [N·s/m]."""
+
+    stiffness_n_m: float
+    damping_ns_m: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SetMocap:
+    """MoCap sample rate [Hz] used to measure ``v_h``."""
+
+    rate_hz: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SetPaused:
+    """Pause (True) or resume (False) the simulation."""
+
+    paused: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class Reset:
+    """Back to the home state with the object re-grasped and the F/T sensor re-tared."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Tare:
+    """Re-tare the F/T sensor (bias removal) now."""
+
+
+Command = (
+    SetHandTarget
+    | SetObject
+    | SetDeformability
+    | SetController
+    | SetAdmittance
+    | SetReference
+    | SetTrackingGain
+    | SetHumanArm
+    | SetMocap
+    | SetPaused
+    | Reset
+    | Tare
+)
+"""Any command :meth:`app.session.Session.submit` accepts."""

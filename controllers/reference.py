@@ -267,19 +267,19 @@ class SlidingWindowIntegral:
 
     def _trim(self) -> None:
         """Drop the oldest samples while the rest still cover the window."""
-        inc, dts, dim = self._inc, self._dts, self._dim
+        inc, dts = self._inc, self._dts
         cap = len(inc)
-        zero = (0.0,) * dim
+        zero = (0.0,) * self._dim
         while self._count > 1 and self._span - dts[self._head] >= self._window:
             h = self._head
             old = inc[h]
-            s = self._sum
-            for c in range(dim):
-                s[c] -= old[c]
+            total = self._sum
+            for c in range(self._dim):
+                total[c] -= old[c]
             self._span -= dts[h]
             inc[h] = zero
             dts[h] = 0.0
-            self._head = (h + 1) % cap
+            self._head = h + 1 if h + 1 < cap else 0
             self._count -= 1
 
     # ------------------------------------------------------------------ per step
@@ -294,21 +294,26 @@ class SlidingWindowIntegral:
             raise ValueError(f"dt must be > 0 [s], got {dt}")
         if isinstance(v, np.ndarray):
             v = v.tolist()
-        if self._count == len(self._inc):
+        if len(v) != self._dim:
+            raise ValueError(f"sample must have {self._dim} values, got {len(v)}")
+        inc_buf = self._inc
+        if self._count == len(inc_buf):
             self._grow()
-        cap = len(self._inc)
-        i = (self._head + self._count) % cap
+            inc_buf = self._inc
+        cap = len(inc_buf)
+        i = self._head + self._count
+        if i >= cap:
+            i -= cap
         inc = tuple([x * dt for x in v])
-        if len(inc) != self._dim:
-            raise ValueError(f"sample must have {self._dim} values, got {len(inc)}")
-        self._inc[i] = inc
+        inc_buf[i] = inc
         self._dts[i] = dt
-        s = self._sum
+        total = self._sum
         for c in range(self._dim):
-            s[c] += inc[c]
+            total[c] += inc[c]
         self._span += dt
         self._count += 1
-        self._trim()
+        if self._span - self._dts[self._head] >= self._window:
+            self._trim()
         self._since_recompute += 1
         if self._since_recompute >= cap:
             self._recompute()

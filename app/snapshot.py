@@ -72,7 +72,9 @@ class Snapshot:
     resets: int
     """Automatic and manual resets so far."""
     notices: tuple[str, ...] = ()
-    """Messages for the user since the last snapshot (bad input, switches, faults)."""
+    """The most recent messages for the user (bad input, switches, faults), oldest first."""
+    notice_count: int = 0
+    """Messages so far: a reader shows the last ``notice_count - seen`` of :attr:`notices`."""
 
     @property
     def f_h_norm(self) -> float:

@@ -1,2 +1,63 @@
 """Pure control laws of cocarry (no I/O): wrench pipeline, admittance, reference generator, ACI,
 whole-body QP and safety monitor."""
+
+from controllers.aci import (
+    ACI,
+    CONTROLLER_NAMES,
+    AdmittanceOnly,
+    CollaborativeController,
+    ControllerParams,
+    Reference,
+    make_controller,
+    switch_controller,
+)
+from controllers.admittance import Admittance, AdmittanceParams
+from controllers.reference import (
+    ReferenceGenerator,
+    ReferenceParams,
+    SlidingWindowIntegral,
+    adaptive_index,
+    quat_wxyz_to_matrix,
+)
+from controllers.safety import (
+    UR16E_MAX_JOINT_SPEED_RAD_S,
+    SafetyMonitor,
+    SafetyOutput,
+    SafetyParams,
+    SafetyState,
+)
+from controllers.wrench import (
+    GRAVITY_M_S2,
+    WrenchParams,
+    WrenchPipeline,
+    apply_deadband,
+    lowpass_coefficient,
+)
+
+__all__ = [
+    "ACI",
+    "CONTROLLER_NAMES",
+    "GRAVITY_M_S2",
+    "UR16E_MAX_JOINT_SPEED_RAD_S",
+    "Admittance",
+    "AdmittanceOnly",
+    "AdmittanceParams",
+    "CollaborativeController",
+    "ControllerParams",
+    "Reference",
+    "ReferenceGenerator",
+    "ReferenceParams",
+    "SafetyMonitor",
+    "SafetyOutput",
+    "SafetyParams",
+    "SafetyState",
+    "SlidingWindowIntegral",
+    "WrenchParams",
+    "WrenchPipeline",
+    "adaptive_index",
+    "apply_deadband",
+    "lowpass_coefficient",
+    "make_controller",
+    "quat_wxyz_to_matrix",
+    "switch_controller",
+]

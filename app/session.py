@@ -1,0 +1,498 @@
+"""The headless closed loop: one :class:`Session` owns the world and every control law.
+
+Each :meth:`Session.step` is one control period (2 ms, 500 Hz by default):
+
+1. apply the commands queued by the UI (thread-safe, at the step boundary);
+2. read the wrist F/T sensor -> :class:`~controllers.wrench.WrenchPipeline` -> ``F_H``;
+3. measure the human hand with the MoCap model (60 Hz) -> ``v_h``;
+4. the collaborative controller (ACI or admittance) -> ``v_adm``, alpha, ``v_d``, ``x_d``;
+5. the whole-body QP -> ``q̇_d`` (base + arm);
+6. the safety monitor (speed clamps, protective stop);
+7. actuators: base velocity set-points, arm servo set-points (``ArmServo``);
+8. ``mj_step`` (``control_dt_s / timestep`` physics steps), divergence check;
+9. one row in the :class:`~app.steplog.StepLog`.
+
+The controllers never know which object is carried: they see the F/T reading, the MoCap
+measurement and the robot's joint state only. Readers get :meth:`Session.latest` snapshots
+and :attr:`Session.log` rows; they never touch ``model``/``data`` of a running session.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+import queue
+import threading
+from typing import Annotated, Any, Literal
+
+import mujoco
+import numpy as np
+import tyro
+
+from app import commands as cmd
+from app.snapshot import Snapshot
+from app.steplog import COLUMN, StepLog
+from controllers.aci import (
+    CONTROLLER_NAMES,
+    CollaborativeController,
+    ControllerParams,
+    make_controller,
+    switch_controller,
+)
+from controllers.safety import SafetyMonitor, SafetyParams
+from controllers.whole_body import WholeBodyController, WholeBodyParams
+from controllers.wrench import WrenchParams, WrenchPipeline
+from scenes.human import HumanArmParams
+from scenes.mocap import MocapParams, MocapSensor
+from scenes.objects import PRESET_NAMES
+from scenes.robot import ArmServo, load_robot_model
+from scenes.world import World
+
+__all__ = ["Session", "SessionParams", "WorkspaceBox"]
+
+_SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 3.0}
+
+
+@dataclasses.dataclass(frozen=True)
+class WorkspaceBox:
+    """Where the human hand target may go (world frame) [m]; targets outside are clamped."""
+
+    lower: tuple[float, float, float] = (-6.0, -6.0, 0.2)
+    upper: tuple[float, float, float] = (10.0, 6.0, 2.0)
+    max_step_m: float = 0.6
+    """Largest distance of a new target from the current hand position [m]: a human arm
+    cannot be dragged further in one gizmo update, so further targets are pulled in."""
+
+    def __post_init__(self) -> None:
+        if not all(lo < hi for lo, hi in zip(self.lower, self.upper, strict=True)):
+            raise ValueError(f"workspace lower {self.lower} must be below upper {self.upper}")
+        if not self.max_step_m > 0:
+            raise ValueError(f"max_step_m must be > 0, got {self.max_step_m}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionParams:
+    """Everything a session is built from (the CLI's flags).
+
+    Attributes:
+        object: Object preset at start: one of ``rigid``, ``partial``, ``rope``.
+        controller: ``aci`` or ``admittance``.
+        control_dt_s: Control period [s]; a multiple of the physics step (2 ms).
+        settle_s: Simulated time the object settles before the F/T sensor is tared [s].
+        tare_average_s: Length of the averaged tare at the end of the settling [s].
+        retare_settle_s: Settling before a tare asked for at runtime [s].
+        controllers: Admittance and reference-generator parameters (paper defaults).
+        wrench: F/T preprocessing parameters.
+        whole_body: Whole-body QP parameters (paper defaults).
+        safety: Safety monitor parameters.
+        human: Human arm impedance.
+        mocap: MoCap measurement of the human hand.
+        workspace: Allowed region for the hand target.
+    """
+
+    object: Annotated[Literal["rigid", "partial", "rope"], tyro.conf.arg(prefix_name=False)] = (
+        "partial"
+    )
+    controller: Annotated[Literal["aci", "admittance"], tyro.conf.arg(prefix_name=False)] = "aci"
+    control_dt_s: float = 0.002
+    settle_s: float = 5.0
+    tare_average_s: float = 0.5
+    retare_settle_s: float = 0.3
+    controllers: ControllerParams = dataclasses.field(default_factory=ControllerParams)
+    wrench: WrenchParams = dataclasses.field(default_factory=WrenchParams)
+    whole_body: WholeBodyParams = dataclasses.field(default_factory=WholeBodyParams)
+    safety: SafetyParams = dataclasses.field(default_factory=SafetyParams)
+    human: HumanArmParams = dataclasses.field(default_factory=HumanArmParams)
+    mocap: MocapParams = dataclasses.field(default_factory=MocapParams)
+    workspace: WorkspaceBox = dataclasses.field(default_factory=WorkspaceBox)
+
+    def __post_init__(self) -> None:
+        if self.object not in PRESET_NAMES:
+            raise ValueError(
+                f"unknown object {self.object!r}; valid objects: {', '.join(PRESET_NAMES)}"
+            )
+        if self.controller not in CONTROLLER_NAMES:
+            raise ValueError(
+                f"unknown controller {self.controller!r}; "
+                f"valid controllers: {', '.join(CONTROLLER_NAMES)}"
+            )
+        if not (0.0005 <= self.control_dt_s <= 0.02):
+            raise ValueError(f"control_dt_s must be in [0.0005, 0.02] s, got {self.control_dt_s}")
+        if not (self.settle_s >= 0 and self.tare_average_s > 0 and self.retare_settle_s >= 0):
+            raise ValueError("settle_s, retare_settle_s must be >= 0 and tare_average_s > 0")
+
+
+class Session:
+    """The closed loop of the co-carrying simulation (headless; the UI is a separate shell).
+
+    Args:
+        params: Session parameters.
+
+    Thread safety: :meth:`submit` and :meth:`latest` may be called from any thread while
+    another thread calls :meth:`step`. Everything else belongs to the stepping thread.
+    """
+
+    def __init__(self, params: SessionParams | None = None) -> None:
+        self.params = SessionParams() if params is None else params
+        p = self.params
+        self.world = World(p.object, human=p.human)
+        timestep = self.world.model.opt.timestep
+        n_sub = p.control_dt_s / timestep
+        if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
+            raise ValueError(
+                f"control_dt_s {p.control_dt_s} s is not a multiple of the physics step "
+                f"{timestep} s"
+            )
+        self._n_substeps = round(n_sub)
+        self.control_dt_s = p.control_dt_s
+        self.robot_model = load_robot_model()
+        self._q_def = self.world.robot_qpos_home
+        self.wbc = WholeBodyController(self.robot_model, self._q_def, p.whole_body)
+        self.safety = SafetyMonitor(p.safety)
+        self.mocap = MocapSensor(p.mocap)
+        self.controller: CollaborativeController = make_controller(
+            p.controller, p.controllers, p.control_dt_s
+        )
+        self.wrench = WrenchPipeline(p.wrench, p.control_dt_s)
+        self.log = StepLog()
+        self._queue: queue.SimpleQueue[cmd.Command] = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._notices: collections.deque[str] = collections.deque(maxlen=20)
+        self.notice_count = 0
+        self.model_version = 0
+        self.step_count = 0
+        self.resets = 0
+        self._paused = False
+        self._rtf = 0.0
+        self._rate_hz = 0.0
+        self._t0 = 0.0
+        self._hold_until_t = -1.0
+        self._tare_from_t = -1.0
+        self._bind_world()
+        self.reset(count=False)
+
+    # ------------------------------------------------------------------ set-up
+    def _bind_world(self) -> None:
+        """(Re)read ids and servo gains after the world's model was (re)built."""
+        w = self.world
+        self.model, self.data, self.ids = w.model, w.data, w.ids
+        self.servo = ArmServo.from_model(self.model)
+        self._arm_qadr = self.ids.robot_qpos_adr[3:]
+        self._robot_qadr = self.ids.robot_qpos_adr
+        self._robot_act = self.ids.robot_actuators
+        arm_joints = [
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, self.robot_model.joint(i).name)
+            for i in range(3, 9)
+        ]
+        self._arm_range = self.model.jnt_range[arm_joints].copy()
+        self._warn0 = np.array([w.number for w in self.data.warning])
+
+    def reset(self, count: bool = True) -> None:
+        """Home state, object re-grasped, settled and tared; controllers restarted."""
+        w = self.world
+        w.reset()
+        self._q_des = self.data.qpos[self._arm_qadr].copy()
+        self._settle_and_tare(self.params.settle_s)
+        self.data.time = 0.0
+        self._t0 = 0.0
+        self._restart_controllers()
+        self._warn0 = np.array([x.number for x in self.data.warning])
+        if count:
+            self.resets += 1
+
+    def _hold_robot(self) -> None:
+        """Zero base velocity; arm servos hold ``q_des``."""
+        d = self.data
+        d.ctrl[self._robot_act[:3]] = 0.0
+        d.ctrl[self._robot_act[3:]] = self._q_des
+
+    def _settle_and_tare(self, settle_s: float) -> None:
+        """Hold the robot, let the object settle, then average the F/T reading into the tare."""
+        w = self.world
+        n_settle = round(settle_s / self.model.opt.timestep)
+        n_tare = max(1, round(self.params.tare_average_s / self.model.opt.timestep))
+        self._hold_robot()
+        w.step(n_settle)
+        self.wrench.tare_begin()
+        for _ in range(n_tare):
+            w.step(1)
+            self.wrench.add_tare_sample(self._ft_force(), self._R_world_ft())
+        self.wrench.tare_end()
+
+    def _restart_controllers(self) -> None:
+        d = self.data
+        self._q_des = d.qpos[self._arm_qadr].copy()
+        p_ee, quat_ee = self._ee_pose()
+        self.controller.reset(p_ee, quat_ee)
+        self.mocap.reset(self.world.human_hand_pos(), d.time)
+        self.safety.reset()
+        self._qdot = np.zeros(9)
+        self._ref = None
+        self._qp_ok = True
+        self._safety_state = "ok"
+        self._safety_reason = ""
+
+    # ------------------------------------------------------------------ sensing
+    def _ft_force(self) -> np.ndarray:
+        a = self.ids.ft_force_adr
+        return self.data.sensordata[a : a + 3]
+
+    def _R_world_ft(self) -> np.ndarray:  # noqa: N802
+        return self.data.site_xmat[self.ids.site_ft].reshape(3, 3)
+
+    def _ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        sid = self.ids.site_ee
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[sid])
+        return self.data.site_xpos[sid].copy(), quat
+
+    # ------------------------------------------------------------------ commands
+    def submit(self, command: cmd.Command) -> None:
+        """Queue a command; it is applied at the next step boundary (any thread)."""
+        self._queue.put(command)
+
+    def notice(self, text: str) -> None:
+        """Record a message for the user (shown by the UI, logged by telemetry)."""
+        self._notices.append(text)
+        self.notice_count += 1
+
+    def _apply_commands(self) -> None:
+        while True:
+            try:
+                c = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self._apply(c)
+            except (ValueError, TypeError) as error:
+                self.notice(f"rejected {type(c).__name__}: {error}")
+
+    def _apply(self, c: cmd.Command) -> None:
+        if isinstance(c, cmd.SetHandTarget):
+            self._set_target(np.asarray(c.p_world, dtype=float))
+        elif isinstance(c, cmd.SetObject):
+            rebuilt = self.world.set_preset(c.preset)
+            if rebuilt:
+                self._bind_world()
+                self.model_version += 1
+            self.notice(f"object: {c.preset}")
+        elif isinstance(c, cmd.SetDeformability):
+            d = float(c.value)
+            if not (math.isfinite(d) and 0.0 <= d <= 1.0):
+                raise ValueError(f"deformability must be in [0, 1], got {c.value!r}")
+            self.world.set_deformability(d)
+        elif isinstance(c, cmd.SetController):
+            if c.name != self.controller.name:
+                self.controller = switch_controller(self.controller, c.name)
+                self.notice(f"controller: {c.name}")
+        elif isinstance(c, cmd.SetAdmittance):
+            self.controller.tune(mass_kg=c.mass_kg, damping_ns_m=c.damping_ns_m)
+        elif isinstance(c, cmd.SetReference):
+            self.controller.tune(window_s=c.window_s, eps_m=c.eps_m)
+        elif isinstance(c, cmd.SetTrackingGain):
+            self.wbc.set_tracking_gain(c.k_translation, c.k_rotation)
+        elif isinstance(c, cmd.SetHumanArm):
+            HumanArmParams(stiffness_n_m=c.stiffness_n_m, damping_ns_m=c.damping_ns_m)
+            self.world.set_human_impedance(c.stiffness_n_m, c.damping_ns_m)
+        elif isinstance(c, cmd.SetMocap):
+            self.mocap.set_params(dataclasses.replace(self.mocap.params, rate_hz=c.rate_hz))
+        elif isinstance(c, cmd.SetPaused):
+            self._paused = bool(c.paused)
+        elif isinstance(c, cmd.Reset):
+            self.reset()
+            self.notice("reset")
+        elif isinstance(c, cmd.Tare):
+            self._begin_retare()
+        else:
+            raise TypeError(f"unknown command {c!r}")
+
+    def _set_target(self, p: np.ndarray) -> None:
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"hand target must be 3 finite numbers [m], got {p.tolist()}")
+        ws = self.params.workspace
+        q = np.clip(p, ws.lower, ws.upper)
+        hand = self.world.human_hand_pos()
+        offset = q - hand
+        dist = float(np.linalg.norm(offset))
+        if dist > ws.max_step_m:
+            q = hand + offset * (ws.max_step_m / dist)
+        if not np.allclose(q, p, atol=1e-9):
+            self.notice(
+                "hand target clamped to the workspace: "
+                f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) -> ({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
+            )
+        self.world.set_human_target(q)
+
+    def _begin_retare(self) -> None:
+        """Hold the robot for ``retare_settle_s`` + ``tare_average_s`` while taring."""
+        t = self.data.time
+        self._tare_from_t = t + self.params.retare_settle_s
+        self._hold_until_t = self._tare_from_t + self.params.tare_average_s
+        self.notice("taring the F/T sensor: the robot holds still for a moment")
+
+    # ------------------------------------------------------------------ the loop
+    @property
+    def paused(self) -> bool:
+        """Whether the simulation is paused (commands are still applied)."""
+        return self._paused
+
+    def set_loop_stats(self, rtf: float, control_rate_hz: float) -> None:
+        """Called by the runner with the measured real-time factor and control rate."""
+        self._rtf, self._rate_hz = rtf, control_rate_hz
+
+    def recover(self, error: BaseException) -> None:
+        """After an exception in :meth:`step`: reset to a safe state and say why."""
+        self.notice(f"control step failed ({type(error).__name__}: {error}); reset to home")
+        self.reset()
+
+    def step(self) -> None:
+        """Advance one control period (see the module docstring)."""
+        with self._lock:
+            self._apply_commands()
+            if self._paused:
+                return
+            self._control()
+            self.world.step(self._n_substeps)
+            self.step_count += 1
+            self._check_divergence()
+            self._record()
+
+    def _control(self) -> None:
+        d = self.data
+        dt = self.control_dt_s
+        t = d.time
+        f_h = self.wrench.update(self._ft_force(), self._R_world_ft())
+        _, v_h = self.mocap.update(t, self.world.human_hand_pos())
+        self._f_h = f_h
+        if self._hold_until_t >= 0.0:
+            # Runtime tare: hold still, collect samples, then restart from the held pose.
+            self._qdot = np.zeros(9)
+            self._hold_robot()
+            if t >= self._tare_from_t and not hasattr(self, "_tare_open"):
+                self.wrench.tare_begin()
+                self._tare_open = True
+            if hasattr(self, "_tare_open"):
+                self.wrench.add_tare_sample(self._ft_force(), self._R_world_ft())
+            if t >= self._hold_until_t:
+                self.wrench.tare_end()
+                del self._tare_open
+                self._hold_until_t = -1.0
+                self._restart_controllers()
+                self.notice("F/T sensor tared")
+            return
+        ref = self.controller.update(f_h, v_h, dt)
+        self._ref = ref
+        q = d.qpos[self._robot_qadr]
+        result = self.wbc.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
+        self._qp_ok = bool(result.ok)
+        out = self.safety.filter(result.qdot, float(np.linalg.norm(f_h)), self._qp_ok, dt)
+        self._qdot = out.qdot
+        state = str(out.state.value if hasattr(out.state, "value") else out.state)
+        if state != self._safety_state and state in ("protective_stop", "qp_failed"):
+            self.notice(f"protective stop: {out.reason}")
+        self._safety_state, self._safety_reason = state, out.reason
+        if state in ("protective_stop", "qp_failed"):
+            # The robot stops: keep the reference on the robot so nothing winds up.
+            p_ee, quat_ee = self._ee_pose()
+            self.controller.reset(p_ee, self.controller.quat_wxyz_d)
+            del quat_ee
+        qdot = self._qdot
+        d.ctrl[self._robot_act[:3]] = qdot[:3]
+        q_arm = d.qpos[self._arm_qadr]
+        q_des = self._q_des + qdot[3:] * dt
+        # Anti wind-up: the set-point never runs away from the joint by more than 0.1 rad.
+        np.clip(q_des, q_arm - 0.1, q_arm + 0.1, out=q_des)
+        np.clip(q_des, self._arm_range[:, 0], self._arm_range[:, 1], out=q_des)
+        self._q_des = q_des
+        d.ctrl[self._robot_act[3:]] = self.servo.ctrl(q_des, qdot[3:])
+
+    def _check_divergence(self) -> None:
+        d = self.data
+        warn = np.array([w.number for w in d.warning])
+        bad = not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel))
+        new = warn - self._warn0
+        if bad or np.any(new > 0):
+            names = [mujoco.mjtWarning(i).name for i in np.flatnonzero(new > 0)]
+            why = ", ".join(names) if names else "non-finite state"
+            self.notice(f"physics diverged ({why}); reset to home")
+            self.reset()
+
+    def _record(self) -> None:
+        d, ids = self.data, self.ids
+        row = self.log.row
+        ref = self._ref
+        c = COLUMN
+        row[c["step"]] = self.step_count
+        row[c["t"]] = d.time
+        if ref is not None:
+            row[c["alpha"]] = ref.alpha
+            row[c["v_adm_x"] : c["v_adm_z"] + 1] = ref.v_adm
+            row[c["v_h_x"] : c["v_h_z"] + 1] = ref.v_h
+            row[c["v_d_x"] : c["v_d_z"] + 1] = ref.v_d
+            row[c["x_d_x"] : c["x_d_z"] + 1] = ref.p_world_d
+        else:
+            row[c["alpha"] : c["v_d_z"] + 1] = 0.0
+            row[c["f_x"] : c["f_z"] + 1] = 0.0
+            row[c["x_d_x"] : c["x_d_z"] + 1] = d.site_xpos[ids.site_ee]
+        row[c["f_x"] : c["f_z"] + 1] = self._f_h
+        row[c["x_ee_x"] : c["x_ee_z"] + 1] = d.site_xpos[ids.site_ee]
+        row[c["base_x"] : c["base_yaw"] + 1] = d.qpos[self._robot_qadr[:3]]
+        row[c["hand_x"] : c["hand_z"] + 1] = self.world.human_hand_pos()
+        row[c["target_x"] : c["target_z"] + 1] = self.world.human_target
+        row[c["human_f_x"] : c["human_f_z"] + 1] = self.world.human_arm_force()
+        row[c["marker_robot_x"] : c["marker_robot_z"] + 1] = d.site_xpos[ids.site_marker_robot]
+        row[c["marker_human_x"] : c["marker_human_z"] + 1] = d.site_xpos[ids.site_marker_human]
+        row[c["qp_ok"]] = float(self._qp_ok)
+        row[c["safety"]] = _SAFETY_CODE.get(self._safety_state, 0.0)
+        row[c["qdot_0"] : c["qdot_8"] + 1] = self._qdot
+        self.log.commit()
+
+    # ------------------------------------------------------------------ readers
+    def latest(self) -> Snapshot:
+        """A consistent snapshot of the current state (any thread; waits for a running step)."""
+        with self._lock:
+            return self._snapshot()
+
+    def _snapshot(self) -> Snapshot:
+        d, ids, w = self.data, self.ids, self.world
+        ref = self._ref
+        zero = np.zeros(3)
+        return Snapshot(
+            t_s=float(d.time),
+            step=self.step_count,
+            model_version=self.model_version,
+            qpos=d.qpos.copy(),
+            mocap_pos=d.mocap_pos.copy(),
+            alpha=float(ref.alpha) if ref is not None else 0.0,
+            f_h=np.array(getattr(self, "_f_h", zero)),
+            v_h=ref.v_h.copy() if ref is not None else zero,
+            v_adm=ref.v_adm.copy() if ref is not None else zero,
+            v_d=ref.v_d.copy() if ref is not None else zero,
+            p_world_d=ref.p_world_d.copy() if ref is not None else d.site_xpos[ids.site_ee].copy(),
+            p_world_ee=d.site_xpos[ids.site_ee].copy(),
+            p_world_hand=w.human_hand_pos(),
+            p_world_target=w.human_target,
+            base_pose=d.qpos[self._robot_qadr[:3]].copy(),
+            qdot_cmd=self._qdot.copy(),
+            human_force_n=w.human_arm_force(),
+            object_name=w.object_params.name,
+            deformability=float(w.deformability) if w.deformability is not None else -1.0,
+            controller=self.controller.name,
+            qp_ok=self._qp_ok,
+            safety_state=self._safety_state,
+            safety_reason=self._safety_reason,
+            paused=self._paused,
+            rtf=self._rtf,
+            control_rate_hz=self._rate_hz,
+            resets=self.resets,
+            notices=tuple(self._notices),
+            notice_count=self.notice_count,
+        )
+
+    def run(self, seconds: float, on_step: Any = None) -> None:
+        """Step headless for ``seconds`` of simulated time (tests, trials, benchmarks)."""
+        for _ in range(round(seconds / self.control_dt_s)):
+            self.step()
+            if on_step is not None:
+                on_step(self)

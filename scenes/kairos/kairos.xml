@@ -34,7 +34,7 @@
       </default>
       <default class="base_planar">
         <joint damping="10" armature="5"/>
-        <velocity kv="6000" forcerange="-3000 3000" ctrlrange="-1 1"/>
+        <velocity kv="100000" forcerange="-3000 3000" ctrlrange="-1 1"/>
       </default>
       <default class="base_yaw">
         <joint damping="5" armature="2"/>

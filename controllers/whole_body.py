@@ -1,0 +1,741 @@
+r"""Whole-body controller (paper section III-A): a two-level hierarchy on a mink QP.
+
+The robot is a planar omni base (``base_x``, ``base_y``, ``base_yaw``) carrying a 6-DoF arm,
+:math:`m = n_b + n_a = 9`. Each control step turns the reference ``(x_d, ẋ_d)`` of the
+end-effector site ``ee`` into joint velocities :math:`\dot q \in \mathbb{R}^9`.
+
+**Task error** (world frame, Shape (6,)):
+
+.. math::
+
+    e = x_d \ominus x = \begin{bmatrix} p_d - p \\ \varphi \end{bmatrix},\qquad
+    \varphi = \log(R_d R^\top)^\vee,\ \|\varphi\| \le \pi,
+
+the rotation vector of :math:`R_d R^\top` in world coordinates. Its exact derivative is
+:math:`\dot e = \dot x_{ff} - J \dot q` with the **task Jacobian**
+
+.. math::
+
+    J = \begin{bmatrix} J_p \\ J_r^{-1}(\varphi)\, J_\omega \end{bmatrix}
+    \in \mathbb{R}^{6\times 9},\qquad
+    J_r^{-1}(\varphi) = I + \tfrac12 [\varphi]_\times
+        + \Big(\tfrac{1}{\theta^2} - \tfrac{1 + \cos\theta}{2\theta\sin\theta}\Big)
+          [\varphi]_\times^2,
+
+where :math:`J_p, J_\omega` are MuJoCo's world-frame site Jacobians (``mj_jacSite``) and
+:math:`J_r^{-1}` the inverse right Jacobian of SO(3) (:math:`\theta = \|\varphi\|`). At zero
+orientation error :math:`J` is the usual geometric Jacobian. The feed-forward is
+:math:`\dot x_{ff} = [v_d;\ J_r^{-1}(\varphi)^\top \omega_d]` (the paper holds the orientation,
+:math:`\omega_d = 0`, so :math:`\dot x_{ff} = [v_d; 0]`). With these, a solution of the task
+gives the error dynamics :math:`\dot e = -K e` exactly to first order.
+
+**Primary task** (paper eq. 1), a QP with joint limits:
+
+.. math::
+
+    \dot q_1 = \arg\min_{\dot q}\ \|\dot x_{ff} + K e - J \dot q\|^2_{W_1}
+        + \|k\,\dot q\|^2_{W_2}
+    \quad \text{s.t.}\quad \underline{b} \le \dot q \le \overline{b},
+
+with the paper's :math:`K = \mathrm{diag}(1,1,1,0.1,0.1,0.1)` [1/s],
+:math:`W_1 = 100\,\mathrm{diag}(10,10,10,5,5,5)`, :math:`W_2 = 3 I_9`. The bounds are mink's
+``VelocityLimit`` (UR16e joint speeds, base speeds) intersected with mink's
+``ConfigurationLimit`` (:math:`\gamma_q (q_{min} - q)/dt \le \dot q \le \gamma_q (q_{max} - q)/dt`,
+:math:`\gamma_q = 0.95`), both boxes on :math:`\dot q`. Like mink, the QP is solved for the
+displacement :math:`\Delta q = \dot q\, dt` (every term scales by :math:`dt^2`, so the minimiser
+is the same) and :math:`\dot q_1 = \Delta q / dt`.
+
+**Damping factor** (Chiaverini-style, from the arm's manipulability):
+
+.. math::
+
+    w = \sqrt{\det(J_a J_a^\top)} = |\det J_a|,\qquad
+    k = \begin{cases} k_{min} + (k_{max} - k_{min})(1 - w/w_0)^2 & w < w_0 \\
+                      k_{min} & w \ge w_0, \end{cases}
+
+with :math:`J_a` the 6×6 arm columns of the geometric site Jacobian (frame-invariant: the
+determinant of a rotation/adjoint is 1). Defaults :math:`w_0 = 0.04` (the home posture has
+:math:`w \approx 0.095`), :math:`k_{max} = 1`, :math:`k_{min} = 0.05` (> 0 keeps the QP Hessian
+positive definite in the 3-D redundant directions). :math:`k` is continuous in :math:`w`.
+
+**Secondary task**, projected into the null space of the primary task:
+
+.. math::
+
+    \dot q_0 = -\gamma\,\nabla_q \|q_{def} - q\|^2_{W_3} = 2\gamma\, W_3 (q_{def} - q),\qquad
+    \dot q_n = N \dot q_0,\quad N = I - J^+ J = Z^\top Z,
+
+with :math:`W_3 = \mathrm{diag}(0_3, 1_6)` (no posture on the base, so the base follows the arm)
+and :math:`Z` the right singular vectors of :math:`J` whose singular values are at most
+``null_space_rcond`` × the largest (the Moore-Penrose projector: an orthogonal projector of norm 1
+even near singularities, and :math:`J N = 0` exactly up to round-off). mink's QP is a weighted
+sum, so this strict priority is added around it. To keep the limits, the null-space part is scaled
+by the largest :math:`s \in [0, 1]` with :math:`\underline{b} \le \dot q_1 + s\,\dot q_n \le
+\overline{b}` (all limits are boxes, so :math:`s` is closed-form):
+
+.. math::
+
+    \dot q = \dot q_1 + s\, \dot q_n,\qquad J \dot q = J \dot q_1 .
+
+:class:`PlainMinkWholeBody` builds the same problem the straightforward way (mink tasks and
+``mink.solve_ik``, ``np.linalg.pinv``) as a cross-check and benchmark peer;
+:class:`WholeBodyController` assembles the identical QP from cached arrays and calls daqp directly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import daqp
+import mink
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "PlainMinkWholeBody",
+    "PoseVelocityTask",
+    "WholeBodyController",
+    "WholeBodyParams",
+    "WholeBodyResult",
+    "damping_factor",
+    "inverse_right_jacobian_so3",
+]
+
+_NV = 9
+_ARM = slice(3, 9)
+_ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+_JOINTS = ("base_x", "base_y", "base_yaw", *_ARM_JOINTS)
+
+# UR16e joint speed limits [rad/s] (Universal Robots: base/shoulder 120 deg/s, others 180 deg/s).
+_UR16E_SPEEDS = (2.094, 2.094, 3.142, 3.142, 3.142, 3.142)
+
+
+def _as_tuple(
+    value: float | Sequence[float], n: int, name: str, unit: str, *, allow_zero: bool
+) -> tuple[float, ...]:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or {n} values [{unit}], got {value!r}")
+    ok = np.all(arr >= 0.0) if allow_zero else np.all(arr > 0.0)
+    if not (np.all(np.isfinite(arr)) and ok):
+        interval = "[0, inf)" if allow_zero else "(0, inf)"
+        raise ValueError(f"{name} must be finite and in {interval} [{unit}], got {value!r}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class WholeBodyParams:
+    """Gains, weights and limits of the whole-body controller (paper IV-C defaults).
+
+    Vectors may be given as a scalar (broadcast) or as a sequence; they are stored as tuples.
+
+    Attributes:
+        task_gain: Diagonal of K [1/s], > 0, Shape (6,) (x, y, z, rx, ry, rz).
+            Default (1, 1, 1, 0.1, 0.1, 0.1).
+        task_weight: Diagonal of W1 [-], > 0, Shape (6,). Default 100 · (10, 10, 10, 5, 5, 5).
+        damping_weight: Diagonal of W2 [-], > 0, Shape (9,). Default 3 · 1_9.
+        posture_weight: Diagonal of W3 [-], >= 0, Shape (9,). Default (0, 0, 0, 1, 1, 1, 1, 1, 1):
+            no posture on the base, so the base follows the arm.
+        posture_gain: gamma in ``q̇_0 = -gamma ∇‖q_def - q‖²_W3 = 2 gamma W3 (q_def - q)`` [1/s],
+            >= 0. Default 0.5 (the arm returns to q_def with a 1 s time constant when free).
+        manipulability_threshold: w_0 below which the damping grows [-], > 0. Default 0.04.
+        damping_max: k_max, the damping factor at w = 0 [-], >= damping_min. Default 1.0.
+        damping_min: k_min, the damping floor for w >= w_0 [-], > 0 (keeps the QP Hessian
+            positive definite). Default 0.05.
+        max_base_speed_m_s: |q̇| bound of base_x and base_y each [m/s], > 0. Default 1.0
+            (a per-joint box, as mink's VelocityLimit: the planar speed can reach √2 × this).
+        max_base_yaw_rate_rad_s: |q̇| bound of base_yaw [rad/s], > 0. Default 1.5.
+        max_arm_speed_rad_s: |q̇| bounds of the 6 arm joints [rad/s], > 0, Shape (6,).
+            Default UR16e: (2.094, 2.094, 3.142, 3.142, 3.142, 3.142).
+        position_limit_gain: mink ConfigurationLimit gain in (0, 1]: the fraction of the distance
+            to a joint's range that one step may cover. Default 0.95.
+        null_space_rcond: Singular values of J at most this × the largest count as zero when
+            building the null-space projector, in (0, 1). Default 1e-9.
+        qp_primal_tol: daqp's primal feasibility tolerance on Δq [m, rad], in (0, 1e-6].
+            Default 1e-12 (daqp's own 1e-6 lets a bound that is ~0 at a joint limit be crossed
+            by up to 1e-6 / dt); the solution is also clipped to the box.
+        site_name: The end-effector site the primary task controls. Default "ee".
+    """
+
+    task_gain: tuple[float, ...] | float = (1.0, 1.0, 1.0, 0.1, 0.1, 0.1)
+    task_weight: tuple[float, ...] | float = (1000.0, 1000.0, 1000.0, 500.0, 500.0, 500.0)
+    damping_weight: tuple[float, ...] | float = 3.0
+    posture_weight: tuple[float, ...] | float = (0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    posture_gain: float = 0.5
+    manipulability_threshold: float = 0.04
+    damping_max: float = 1.0
+    damping_min: float = 0.05
+    max_base_speed_m_s: float = 1.0
+    max_base_yaw_rate_rad_s: float = 1.5
+    max_arm_speed_rad_s: tuple[float, ...] | float = _UR16E_SPEEDS
+    position_limit_gain: float = 0.95
+    null_space_rcond: float = 1e-9
+    qp_primal_tol: float = 1e-12
+    site_name: str = "ee"
+
+    def __post_init__(self) -> None:
+        def put(name: str, n: int, unit: str, allow_zero: bool = False) -> None:
+            value = _as_tuple(getattr(self, name), n, name, unit, allow_zero=allow_zero)
+            object.__setattr__(self, name, value)
+
+        put("task_gain", 6, "1/s")
+        put("task_weight", 6, "-")
+        put("damping_weight", _NV, "-")
+        put("posture_weight", _NV, "-", allow_zero=True)
+        put("max_arm_speed_rad_s", 6, "rad/s")
+
+        def positive(name: str, unit: str, allow_zero: bool = False) -> None:
+            value = float(getattr(self, name))
+            good = value >= 0.0 if allow_zero else value > 0.0
+            if not (math.isfinite(value) and good):
+                interval = "[0, inf)" if allow_zero else "(0, inf)"
+                raise ValueError(f"{name} must be finite and in {interval} [{unit}], got {value}")
+            object.__setattr__(self, name, value)
+
+        positive("posture_gain", "1/s", allow_zero=True)
+        positive("manipulability_threshold", "-")
+        positive("damping_min", "-")
+        positive("damping_max", "-")
+        positive("max_base_speed_m_s", "m/s")
+        positive("max_base_yaw_rate_rad_s", "rad/s")
+        if self.damping_max < self.damping_min:
+            raise ValueError(
+                f"damping_max must be >= damping_min (= {self.damping_min}), got {self.damping_max}"
+            )
+        if not 0.0 < self.position_limit_gain <= 1.0:
+            raise ValueError(
+                f"position_limit_gain must be in (0, 1], got {self.position_limit_gain}"
+            )
+        if not 0.0 < self.null_space_rcond < 1.0:
+            raise ValueError(f"null_space_rcond must be in (0, 1), got {self.null_space_rcond}")
+        if not 0.0 < self.qp_primal_tol <= 1e-6:
+            raise ValueError(f"qp_primal_tol must be in (0, 1e-6], got {self.qp_primal_tol}")
+        if not isinstance(self.site_name, str) or not self.site_name:
+            raise ValueError(f"site_name must be a non-empty site name, got {self.site_name!r}")
+
+    def velocity_limits(self) -> dict[str, float]:
+        """Joint name → |q̇| bound [m/s or rad/s], in the form mink's ``VelocityLimit`` takes."""
+        limits = {
+            "base_x": self.max_base_speed_m_s,
+            "base_y": self.max_base_speed_m_s,
+            "base_yaw": self.max_base_yaw_rate_rad_s,
+        }
+        arm_speeds = self.max_arm_speed_rad_s
+        assert isinstance(arm_speeds, tuple)  # normalised in __post_init__
+        for name, speed in zip(_ARM_JOINTS, arm_speeds, strict=True):
+            limits[name] = float(speed)
+        return limits
+
+
+@dataclass(frozen=True)
+class WholeBodyResult:
+    """Output of one whole-body step (arrays are copies the caller may keep).
+
+    Attributes:
+        qdot: Joint velocities q̇ = q̇_1 + s q̇_n [m/s, rad/s], Shape (9,), qvel order: base_x,
+            base_y (world axes), base_yaw, then the arm. Zero when ``ok`` is False.
+        ok: Whether the QP was solved (False: infeasible bounds, e.g. q outside its range).
+        manipulability: Arm manipulability w = |det J_a| at q [-].
+        damping: Damping factor k used in the QP [-].
+        task_error: e = x_d ⊖ x = [p_d - p; rotvec(R_d Rᵀ)] [m, rad], Shape (6,), world frame.
+        qdot_task: Primary-task solution q̇_1 [m/s, rad/s], Shape (9,).
+        qdot_null: Applied null-space part s q̇_n (J q̇_null = 0) [m/s, rad/s], Shape (9,).
+        null_scale: s in [0, 1], the factor that kept q̇_1 + s q̇_n within the limits [-].
+    """
+
+    qdot: np.ndarray
+    ok: bool
+    manipulability: float
+    damping: float
+    task_error: np.ndarray
+    qdot_task: np.ndarray
+    qdot_null: np.ndarray
+    null_scale: float
+
+
+def damping_factor(w: float, params: WholeBodyParams) -> float:
+    r"""Damping factor k(w) of the primary task [-].
+
+    .. math::
+
+        k = k_{min} + (k_{max} - k_{min}) (1 - w / w_0)^2 \ \ (w < w_0),\qquad
+        k = k_{min}\ \ (w \ge w_0).
+
+    Args:
+        w: Arm manipulability [-], >= 0.
+        params: Supplies w_0, k_min, k_max.
+    """
+    w0 = params.manipulability_threshold
+    if w >= w0:
+        return params.damping_min
+    r = 1.0 - w / w0
+    return params.damping_min + (params.damping_max - params.damping_min) * r * r
+
+
+def inverse_right_jacobian_so3(phi: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    r"""Inverse right Jacobian of SO(3): :math:`\log(\exp(\varphi)\exp(\delta)) \approx
+    \varphi + J_r^{-1}(\varphi)\,\delta`.
+
+    Args:
+        phi: Rotation vector [rad], Shape (3,), with :math:`\|\varphi\| \le \pi`.
+        out: Optional Shape (3, 3) array to write into.
+
+    Returns:
+        :math:`J_r^{-1}(\varphi)`, Shape (3, 3).
+    """
+    res = np.empty((3, 3)) if out is None else out
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-8:
+        c = 1.0 / 12.0 + theta2 / 720.0
+    else:
+        theta = math.sqrt(theta2)
+        # (1 + cos θ) / (2 θ sin θ) = 1 / (2 θ tan(θ/2)), finite up to θ = π.
+        c = 1.0 / theta2 - 1.0 / (2.0 * theta * math.tan(0.5 * theta))
+    # I + S/2 + c S², S = [phi]x, S² = phi phiᵀ - θ² I.
+    res[0, 0] = 1.0 + c * (x * x - theta2)
+    res[1, 1] = 1.0 + c * (y * y - theta2)
+    res[2, 2] = 1.0 + c * (z * z - theta2)
+    res[0, 1] = -0.5 * z + c * x * y
+    res[1, 0] = 0.5 * z + c * x * y
+    res[0, 2] = 0.5 * y + c * x * z
+    res[2, 0] = -0.5 * y + c * x * z
+    res[1, 2] = -0.5 * x + c * y * z
+    res[2, 1] = 0.5 * x + c * y * z
+    return res
+
+
+def _check_model(model: mujoco.MjModel, q_def: npt.ArrayLike) -> np.ndarray:
+    if model.nq != _NV or model.nv != _NV:
+        raise ValueError(
+            f"expected the robot-only model with nq = nv = {_NV} (base_x, base_y, base_yaw, "
+            f"6 arm joints), got nq = {model.nq}, nv = {model.nv}"
+        )
+    names = tuple(model.joint(j).name for j in range(model.njnt))
+    if names != _JOINTS:
+        raise ValueError(f"expected the joints {_JOINTS} in this qpos order, got {names}")
+    hinge_or_slide = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    for j in range(model.njnt):
+        if int(model.jnt_type[j]) not in hinge_or_slide:
+            raise ValueError(f"joint {model.joint(j).name!r} must be a hinge or slide joint")
+    q = np.asarray(q_def, dtype=float)
+    if q.shape != (_NV,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"q_def must be finite with Shape ({_NV},), got {q_def!r}")
+    return q.copy()
+
+
+class PoseVelocityTask(mink.Task):
+    r"""mink task for the primary term :math:`\|\dot x_{ff} + K e - J\dot q\|^2_{W_1}` (over dt).
+
+    mink minimises :math:`\|\mathrm{cost} \odot (J \Delta q + \mathrm{gain}\cdot
+    \mathrm{error})\|^2`. Here ``cost`` = :math:`\sqrt{\mathrm{diag}\,W_1}`, ``gain`` = 1, the
+    Jacobian is the task Jacobian :math:`J = -\partial e/\partial q` (world frame, see the module
+    docstring), and the "error" mink sees is the negative wanted displacement
+    :math:`-dt\,(\dot x_{ff} + K e)` (not a pose error: mink's FrameTask has neither a
+    feed-forward nor per-axis gains, and its error is the body-frame SE(3) log). The actual
+    pose error :math:`e` is :meth:`pose_error`.
+
+    Call :meth:`set_target` before each solve; :meth:`update` computes everything once into
+    buffers (the fast path of :class:`WholeBodyController` reads them).
+    """
+
+    k: int = 6
+
+    def __init__(self, model: mujoco.MjModel, params: WholeBodyParams):
+        """Build the task for ``params.site_name`` with gains K and weights W1 of ``params``."""
+        super().__init__(cost=np.sqrt(np.asarray(params.task_weight)), gain=1.0)
+        self.model = model
+        self.site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, params.site_name)
+        if self.site_id < 0:
+            raise ValueError(f"model has no site named {params.site_name!r}")
+        self.task_gain = np.asarray(params.task_gain, dtype=float)
+        self.p_world_d = np.zeros(3)
+        self.quat_wxyz_d = np.array([1.0, 0.0, 0.0, 0.0])
+        self.twist_d = np.zeros(6)
+        self.dt = 1.0
+        nv = model.nv
+        # Buffers filled by update().
+        self.jacp = np.zeros((3, nv))
+        """World-frame point Jacobian of the site, Shape (3, nv)."""
+        self.jacr = np.zeros((3, nv))
+        """World-frame angular Jacobian of the site, Shape (3, nv)."""
+        self.jacobian = np.zeros((6, nv))
+        """Task Jacobian J = -∂e/∂q, Shape (6, nv)."""
+        self.error = np.zeros(6)
+        """Pose error e = x_d ⊖ x [m, rad], Shape (6,)."""
+        self.xdot_ff = np.zeros(6)
+        """Feed-forward [v_d; J_r^{-1}(φ)ᵀ ω_d], Shape (6,)."""
+        self._jrinv = np.zeros((3, 3))
+        self._quat = np.zeros(4)
+        self._quat_inv = np.zeros(4)
+        self._quat_err = np.zeros(4)
+
+    def set_target(
+        self, p_world_d: np.ndarray, quat_wxyz_d: np.ndarray, twist_d: np.ndarray, dt: float
+    ) -> None:
+        """Set x_d, ẋ_d and the step.
+
+        Args:
+            p_world_d: Desired site position [m], Shape (3,), world frame.
+            quat_wxyz_d: Desired site orientation, unit wxyz quaternion, Shape (4,).
+            twist_d: Desired twist [v; ω] [m/s, rad/s], Shape (6,), world frame.
+            dt: Step [s], > 0: mink solves for Δq = q̇ dt.
+        """
+        self.p_world_d[:] = p_world_d
+        self.quat_wxyz_d[:] = quat_wxyz_d
+        self.twist_d[:] = twist_d
+        self.dt = float(dt)
+
+    def update(self, configuration: mink.Configuration) -> None:
+        """Fill jacp, jacr, jacobian, error and xdot_ff at the configuration's (updated) state."""
+        data = configuration.data
+        sid = self.site_id
+        mujoco.mj_jacSite(self.model, data, self.jacp, self.jacr, sid)
+        err = self.error
+        np.subtract(self.p_world_d, data.site_xpos[sid], out=err[:3])
+        mujoco.mju_mat2Quat(self._quat, data.site_xmat[sid])
+        mujoco.mju_negQuat(self._quat_inv, self._quat)
+        mujoco.mju_mulQuat(self._quat_err, self.quat_wxyz_d, self._quat_inv)
+        phi = err[3:]
+        mujoco.mju_quat2Vel(phi, self._quat_err, 1.0)
+        jrinv = inverse_right_jacobian_so3(phi, out=self._jrinv)
+        self.jacobian[:3] = self.jacp
+        np.matmul(jrinv, self.jacr, out=self.jacobian[3:])
+        self.xdot_ff[:3] = self.twist_d[:3]
+        np.matmul(jrinv.T, self.twist_d[3:], out=self.xdot_ff[3:])
+
+    def pose_error(self, configuration: mink.Configuration) -> np.ndarray:
+        """Pose error e = [p_d - p; rotvec(R_d Rᵀ)] [m, rad], Shape (6,), world frame."""
+        self.update(configuration)
+        return self.error.copy()
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        """mink's "error": the negative wanted displacement -dt (ẋ_ff + K e), Shape (6,)."""
+        self.update(configuration)
+        return -self.dt * (self.xdot_ff + self.task_gain * self.error)
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        """Task Jacobian J = -∂e/∂q, Shape (6, nv)."""
+        self.update(configuration)
+        return self.jacobian.copy()
+
+
+def _arm_manipulability(jacp: np.ndarray, jacr: np.ndarray) -> float:
+    """|det J_a| of the 6×6 arm block of a site Jacobian (any frame)."""
+    J_a = np.empty((6, 6))
+    J_a[:3] = jacp[:, _ARM]
+    J_a[3:] = jacr[:, _ARM]
+    return abs(float(np.linalg.det(J_a)))
+
+
+def _validate_inputs(
+    q: npt.ArrayLike,
+    p_world_d: npt.ArrayLike,
+    quat_wxyz_d: npt.ArrayLike,
+    twist_d: npt.ArrayLike,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    q_arr = np.asarray(q, dtype=float)
+    p_arr = np.asarray(p_world_d, dtype=float)
+    quat = np.asarray(quat_wxyz_d, dtype=float)
+    tw = np.asarray(twist_d, dtype=float)
+    if q_arr.shape != (_NV,):
+        raise ValueError(f"q must have Shape ({_NV},), got {q_arr.shape}")
+    if p_arr.shape != (3,):
+        raise ValueError(f"p_world_d must have Shape (3,), got {p_arr.shape}")
+    if quat.shape != (4,):
+        raise ValueError(f"quat_wxyz_d must have Shape (4,) (wxyz), got {quat.shape}")
+    if tw.shape == (3,):
+        tw = np.concatenate([tw, np.zeros(3)])
+    elif tw.shape != (6,):
+        raise ValueError(f"twist_d must have Shape (6,) [v; ω] or (3,) [v], got {tw.shape}")
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt}")
+    norm = float(np.linalg.norm(quat))
+    if not (math.isfinite(norm) and norm > 1e-9):
+        raise ValueError(f"quat_wxyz_d must be a non-zero wxyz quaternion, got {quat}")
+    return q_arr, p_arr, quat / norm, tw, dt
+
+
+class WholeBodyController:
+    """The paper's two-level whole-body controller (see the module docstring for the law).
+
+    Build once per robot-only model; :meth:`compute` is called every control step. Constant
+    parts (weights, limit boxes from mink's limits, solver arrays) are cached; each step runs
+    forward kinematics, one site Jacobian, a 9×9 QP (daqp, box bounds) and a 6×9 SVD.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        q_def: npt.ArrayLike,
+        params: WholeBodyParams | None = None,
+    ):
+        """Set up the controller.
+
+        Args:
+            model: Robot-only model (9 hinge/slide DoFs, qpos order of ``ROBOT_JOINTS``, site
+                ``params.site_name``). Not modified.
+            q_def: Default posture of the secondary task [m, rad], Shape (9,), within the
+                joint ranges.
+            params: Gains, weights, limits; paper defaults if None.
+        """
+        self.params = WholeBodyParams() if params is None else params
+        self.model = model
+        self.q_def = _check_model(model, q_def)
+        self.configuration = mink.Configuration(model, self.q_def)
+        self.pose_task = PoseVelocityTask(model, self.params)
+        self.configuration_limit = mink.ConfigurationLimit(
+            model, gain=self.params.position_limit_gain
+        )
+        self.velocity_limit = mink.VelocityLimit(model, self.params.velocity_limits())
+
+        # Boxes from mink's limits (hinge/slide only: qpos and dof indices coincide).
+        self._vmax = np.full(_NV, np.inf)
+        self._vmax[self.velocity_limit.indices] = self.velocity_limit.limit
+        self._q_lower = np.full(_NV, -np.inf)
+        self._q_upper = np.full(_NV, np.inf)
+        idx = self.configuration_limit.indices
+        if len(idx) > 0:
+            self._q_lower[idx] = self.configuration_limit.lower[idx]
+            self._q_upper[idx] = self.configuration_limit.upper[idx]
+        if np.any(self.q_def < self._q_lower) or np.any(self.q_def > self._q_upper):
+            raise ValueError("q_def must lie within the model's joint ranges")
+        self._gain_q = self.params.position_limit_gain
+
+        # Cached weights.
+        self._w1 = np.asarray(self.params.task_weight, dtype=float)
+        self._w2 = np.asarray(self.params.damping_weight, dtype=float)
+        self._K = np.asarray(self.params.task_gain, dtype=float)
+        self._w3_2gamma = 2.0 * self.params.posture_gain * np.asarray(self.params.posture_weight)
+
+        # Work buffers.
+        self._WJ = np.zeros((6, _NV))
+        self._H = np.zeros((_NV, _NV))
+        self._f = np.zeros(_NV)
+        self._r = np.zeros(6)
+        self._ub = np.zeros(_NV)
+        self._lb = np.zeros(_NV)
+        self._tmp = np.zeros(_NV)
+        self._A = np.zeros((0, _NV))
+        self._sense = np.zeros(_NV, dtype=np.intc)
+        self._diag = np.arange(_NV) * (_NV + 1)
+
+    def set_tracking_gain(self, k_translation: float, k_rotation: float) -> None:
+        """Change K at runtime to diag(k_t, k_t, k_t, k_r, k_r, k_r) [1/s], both > 0.
+
+        Only the feedback gain changes (no internal state), so q̇ has no jump from it beyond
+        the new K e. ``params`` is replaced accordingly.
+        """
+        gains = (float(k_translation),) * 3 + (float(k_rotation),) * 3
+        self.params = dataclasses.replace(self.params, task_gain=gains)  # validates
+        self._K[:] = self.params.task_gain
+        self.pose_task.task_gain[:] = self.params.task_gain
+
+    def compute(
+        self,
+        q: npt.ArrayLike,
+        p_world_d: npt.ArrayLike,
+        quat_wxyz_d: npt.ArrayLike,
+        twist_d: npt.ArrayLike,
+        dt: float,
+    ) -> WholeBodyResult:
+        """One control step.
+
+        Args:
+            q: Current joint positions [m, rad], Shape (9,).
+            p_world_d: Desired ee position x_d [m], Shape (3,), world frame.
+            quat_wxyz_d: Desired ee orientation, wxyz quaternion, Shape (4,) (normalised here).
+            twist_d: Desired ee twist ẋ_d = [v_d; ω_d] [m/s, rad/s], Shape (6,) (or (3,) for
+                [v_d; 0]), world frame.
+            dt: Control period [s], > 0 (position limits are enforced over one step).
+
+        Returns:
+            The joint velocities and diagnostics.
+        """
+        q_arr, p_d, quat_d, tw, dt = _validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
+        cfg = self.configuration
+        cfg.update(q_arr)
+        task = self.pose_task
+        task.set_target(p_d, quat_d, tw, dt)
+        task.update(cfg)
+        J = task.jacobian
+
+        w = _arm_manipulability(task.jacp, task.jacr)
+        k = damping_factor(w, self.params)
+
+        # QP in Δq = q̇ dt, as mink builds it: H = Jᵀ W1 J + k² W2, f = -Jᵀ W1 dt (ẋ_ff + K e).
+        WJ = np.multiply(self._w1[:, None], J, out=self._WJ)
+        H = np.matmul(J.T, WJ, out=self._H)
+        H.flat[self._diag] += (k * k) * self._w2
+        r = np.multiply(self._K, task.error, out=self._r)
+        r += task.xdot_ff
+        r *= -dt
+        f = np.matmul(r, WJ, out=self._f)
+
+        # Box bounds on Δq: VelocityLimit ∩ ConfigurationLimit.
+        g = self._gain_q
+        ub = np.subtract(self._q_upper, q_arr, out=self._ub)
+        ub *= g
+        np.minimum(ub, self._vmax * dt, out=ub)
+        lb = np.subtract(self._q_lower, q_arr, out=self._lb)
+        lb *= g
+        np.maximum(lb, -self._vmax * dt, out=lb)
+
+        zeros = np.zeros(_NV)
+        error = task.error.copy()
+        if np.any(lb > ub):
+            return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
+        x, _, exitflag, _ = daqp.solve(
+            H, f, self._A, ub, lb, self._sense, primal_tol=self.params.qp_primal_tol
+        )
+        if exitflag < 1:
+            return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
+        # Clip away what is left of the solver's primal tolerance, then Δq -> q̇.
+        qdot_task = np.clip(x, lb, ub)
+        qdot_task /= dt
+
+        qdot_null, s = self._null_space(J, q_arr, qdot_task, lb / dt, ub / dt)
+        qdot = qdot_task + qdot_null
+        return WholeBodyResult(qdot, True, w, k, error, qdot_task, qdot_null, s)
+
+    def _null_space(
+        self,
+        J: np.ndarray,
+        q: np.ndarray,
+        qdot_task: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+    ) -> tuple[np.ndarray, float]:
+        """s N q̇_0 and s (see the module docstring); lb, ub are the q̇ bounds [m/s, rad/s]."""
+        qdot0 = np.subtract(self.q_def, q, out=self._tmp)
+        qdot0 *= self._w3_2gamma
+        if not np.any(qdot0):
+            return np.zeros(_NV), 1.0
+        _, sv, Vt = np.linalg.svd(J, full_matrices=True)
+        rank = int(np.count_nonzero(sv > self.params.null_space_rcond * sv[0]))
+        Z = Vt[rank:]
+        n = Z.T @ (Z @ qdot0)
+        return _scale_into_box(qdot_task, n, lb, ub)
+
+
+def _scale_into_box(
+    x: np.ndarray, n: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """Largest s in [0, 1] with lb <= x + s n <= ub (x assumed inside); returns (s n, s)."""
+    s = 1.0
+    for i in range(len(n)):
+        ni = n[i]
+        if ni > 0.0:
+            room = ub[i] - x[i]
+            if room < s * ni:
+                s = max(room, 0.0) / ni
+        elif ni < 0.0:
+            room = lb[i] - x[i]
+            if room > s * ni:
+                s = min(room, 0.0) / ni
+    return s * n, s
+
+
+class PlainMinkWholeBody:
+    """The same controller built the straightforward way: mink tasks + ``mink.solve_ik``.
+
+    The primary task is :class:`PoseVelocityTask` plus mink's ``DampingTask`` with
+    ``cost = k √diag(W2)``, the limits mink's ``ConfigurationLimit`` and ``VelocityLimit``,
+    solved by ``mink.solve_ik(..., solver="daqp", damping=0)``. The manipulability comes from
+    mink's body-frame Jacobian (the determinant is frame-invariant). The null space uses
+    ``np.linalg.pinv`` and the scaling the stacked ``G Δq <= h`` of the limits. It is the
+    cross-check of :class:`WholeBodyController` (same q̇ to round-off) and the benchmark peer.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        q_def: npt.ArrayLike,
+        params: WholeBodyParams | None = None,
+    ):
+        """Same arguments as :class:`WholeBodyController`."""
+        self.params = WholeBodyParams() if params is None else params
+        self.model = model
+        self.q_def = _check_model(model, q_def)
+        self.configuration = mink.Configuration(model, self.q_def)
+        self.pose_task = PoseVelocityTask(model, self.params)
+        self.damping_task = mink.DampingTask(model, cost=np.sqrt(self.params.damping_weight))
+        self.limits: list[mink.Limit] = [
+            mink.ConfigurationLimit(model, gain=self.params.position_limit_gain),
+            mink.VelocityLimit(model, self.params.velocity_limits()),
+        ]
+
+    def compute(
+        self,
+        q: npt.ArrayLike,
+        p_world_d: npt.ArrayLike,
+        quat_wxyz_d: npt.ArrayLike,
+        twist_d: npt.ArrayLike,
+        dt: float,
+    ) -> WholeBodyResult:
+        """Same contract as :meth:`WholeBodyController.compute`."""
+        q_arr, p_d, quat_d, tw, dt = _validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
+        cfg = self.configuration
+        cfg.update(q_arr)
+        self.pose_task.set_target(p_d, quat_d, tw, dt)
+        error = self.pose_task.pose_error(cfg)
+
+        J_body = cfg.get_frame_jacobian(self.params.site_name, "site")
+        w = _arm_manipulability(J_body[:3], J_body[3:])
+        k = damping_factor(w, self.params)
+        self.damping_task.set_cost(k * np.sqrt(np.asarray(self.params.damping_weight)))
+
+        zeros = np.zeros(_NV)
+        try:
+            qdot_task = mink.solve_ik(
+                cfg,
+                [self.pose_task, self.damping_task],
+                dt,
+                solver="daqp",
+                damping=0.0,
+                limits=self.limits,
+                primal_tol=self.params.qp_primal_tol,
+            )
+        except mink.NoSolutionFound:
+            return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
+
+        # Clip to the box of the limits (removes the solver's primal tolerance).
+        G, h = self._stacked_limits(dt)
+        for row, bound in zip(G, h, strict=True):
+            i = int(np.flatnonzero(row)[0])
+            if row[i] > 0:
+                qdot_task[i] = min(qdot_task[i], bound / (row[i] * dt))
+            else:
+                qdot_task[i] = max(qdot_task[i], bound / (row[i] * dt))
+
+        W3 = np.diag(self.params.posture_weight)
+        qdot0 = 2.0 * self.params.posture_gain * W3 @ (self.q_def - q_arr)
+        J = self.pose_task.compute_jacobian(cfg)
+        N = np.eye(_NV) - np.linalg.pinv(J, rtol=self.params.null_space_rcond) @ J
+        n = N @ qdot0
+
+        # Largest s in [0, 1] with G (q̇_1 + s n) dt <= h over all limit rows.
+        Gn = G @ n * dt
+        slack = np.maximum(h - G @ qdot_task * dt, 0.0)
+        grow = Gn > 0.0
+        s = float(min(1.0, np.min(slack[grow] / Gn[grow]))) if np.any(grow) else 1.0
+        qdot_null = s * n
+        return WholeBodyResult(qdot_task + qdot_null, True, w, k, error, qdot_task, qdot_null, s)
+
+    def _stacked_limits(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """All limits as one ``G Δq <= h`` (rows of ±unit vectors here)."""
+        G_rows, h_rows = [], []
+        for limit in self.limits:
+            c = limit.compute_qp_inequalities(self.configuration, dt)
+            if c.G is not None and c.h is not None:
+                G_rows.append(c.G)
+                h_rows.append(c.h)
+        return np.vstack(G_rows), np.concatenate(h_rows)

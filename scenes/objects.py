@@ -130,8 +130,9 @@ class ObjectParams:
         return self.length_m / self.n_segments
 
     def same_topology(self, other: ObjectParams) -> bool:
-        """True when ``other`` differs from this object only in bending stiffness/damping."""
-        keep = ("length_m", "mass_kg", "radius_m", "n_segments", "marker_inset_m", "rgba")
+        """True when ``other`` differs only in what can change at runtime (bending, damping,
+        colour, name)."""
+        keep = ("length_m", "mass_kg", "radius_m", "n_segments", "marker_inset_m")
         return all(getattr(self, f) == getattr(other, f) for f in keep)
 
 
@@ -308,6 +309,9 @@ class ObjectChain:
         self.body_ids = np.array(
             [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"obj_seg{i}") for i in range(n)]
         )
+        self.geom_ids = np.array(
+            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obj_geom{i}") for i in range(n)]
+        )
         self._ramp_from: np.ndarray | None = None
         self._ramp_t = 0.0
 
@@ -349,6 +353,7 @@ class ObjectChain:
             model.qpos_spring[self.qpos_adr] = self._ramp_from
         model.jnt_stiffness[self.jnt_ids] = k
         model.dof_damping[self.dof_adr] = c
+        model.geom_rgba[self.geom_ids] = params.rgba
         self.params = params
 
     def set_bending(

@@ -527,6 +527,11 @@ class WholeBodyController:
         self._A = np.zeros((0, _NV))
         self._sense = np.zeros(_NV, dtype=np.intc)
         self._diag = np.arange(_NV) * (_NV + 1)
+        self._J_a = np.zeros((6, 6))
+        self._AAt = np.zeros((6, 6))
+        self._JJt = np.zeros((6, 6))
+        self._y6 = np.zeros(6)
+        self._x6 = np.zeros(6)
 
     def set_tracking_gain(self, k_translation: float, k_rotation: float) -> None:
         """Change K at runtime to diag(k_t, k_t, k_t, k_r, k_r, k_r) [1/s], both > 0.
@@ -568,7 +573,7 @@ class WholeBodyController:
         task.update(cfg)
         J = task.jacobian
 
-        w = _arm_manipulability(task.jacp, task.jacr)
+        w = self._manipulability(task.jacp, task.jacr)
         k = damping_factor(w, self.params)
 
         # QP in Δq = q̇ dt, as mink builds it: H = Jᵀ W1 J + k² W2, f = -Jᵀ W1 dt (ẋ_ff + K e).
@@ -606,6 +611,16 @@ class WholeBodyController:
         qdot = qdot_task + qdot_null
         return WholeBodyResult(qdot, True, w, k, error, qdot_task, qdot_null, s)
 
+    def _manipulability(self, jacp: np.ndarray, jacr: np.ndarray) -> float:
+        """w = sqrt(det(J_a J_aᵀ)) as the product of the Cholesky diagonal (0 if singular)."""
+        J_a = self._J_a
+        J_a[:3] = jacp[:, _ARM]
+        J_a[3:] = jacr[:, _ARM]
+        A = np.matmul(J_a, J_a.T, out=self._AAt)
+        if mujoco.mju_cholFactor(A, 0.0) < 6:
+            return 0.0
+        return math.prod(A.flat[::7].tolist())
+
     def _null_space(
         self,
         J: np.ndarray,
@@ -617,8 +632,18 @@ class WholeBodyController:
         """s N q̇_0 and s (see the module docstring); lb, ub are the q̇ bounds [m/s, rad/s]."""
         qdot0 = np.subtract(self.q_def, q, out=self._tmp)
         qdot0 *= self._w3_2gamma
-        if not np.any(qdot0):
+        if not qdot0.any():
             return np.zeros(_NV), 1.0
+        # Fast path: J⁺J q̇_0 = Jᵀ (J Jᵀ)⁻¹ J q̇_0 by Cholesky (MuJoCo's, in C), accepted only
+        # if J n is round-off small; otherwise (rank-deficient or ill-conditioned J) the SVD.
+        JJt = np.matmul(J, J.T, out=self._JJt)
+        if mujoco.mju_cholFactor(JJt, 0.0) == 6:
+            y = np.matmul(J, qdot0, out=self._y6)
+            mujoco.mju_cholSolve(self._x6, JJt, y)
+            n = qdot0 - J.T @ self._x6
+            residual = float(np.abs(J @ n).max())
+            if residual <= 1e-12 * float(np.abs(J).max()) * float(np.abs(qdot0).max()):
+                return _scale_into_box(qdot_task, n, lb, ub)
         _, sv, Vt = np.linalg.svd(J, full_matrices=True)
         rank = int(np.count_nonzero(sv > self.params.null_space_rcond * sv[0]))
         Z = Vt[rank:]
@@ -631,14 +656,13 @@ def _scale_into_box(
 ) -> tuple[np.ndarray, float]:
     """Largest s in [0, 1] with lb <= x + s n <= ub (x assumed inside); returns (s n, s)."""
     s = 1.0
-    for i in range(len(n)):
-        ni = n[i]
+    for ni, xi, lo, hi in zip(n.tolist(), x.tolist(), lb.tolist(), ub.tolist(), strict=True):
         if ni > 0.0:
-            room = ub[i] - x[i]
+            room = hi - xi
             if room < s * ni:
                 s = max(room, 0.0) / ni
         elif ni < 0.0:
-            room = lb[i] - x[i]
+            room = lo - xi
             if room > s * ni:
                 s = min(room, 0.0) / ni
     return s * n, s

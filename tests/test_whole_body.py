@@ -467,7 +467,9 @@ def test_matches_plain_mink_formulation(model: mujoco.MjModel, q_def: np.ndarray
             np.testing.assert_allclose(a.qdot_task, b.qdot_task, rtol=0, atol=1e-8)
             np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=1e-8)
             np.testing.assert_allclose(a.task_error, b.task_error, rtol=0, atol=1e-12)
-            assert a.manipulability == pytest.approx(b.manipulability, rel=1e-9, abs=1e-14)
+            # The fast path takes w from a Cholesky of J_a J_aᵀ (squared condition number), the
+            # plain one from det(J_a): a few digits apart only where w ≪ w_0 (k saturated).
+            assert a.manipulability == pytest.approx(b.manipulability, rel=1e-6, abs=1e-12)
             stats["active"] += bool(np.any(np.abs(a.qdot_task) > 0.999 * vmax))
             stats["scaled"] += a.null_scale < 1.0
             stats["damped"] += a.damping > WholeBodyParams().damping_min
@@ -497,3 +499,26 @@ def test_set_tracking_gain_changes_k(model: mujoco.MjModel, q_def: np.ndarray) -
     with pytest.raises(ValueError, match="task_gain must be finite"):
         ctrl.set_tracking_gain(-1.0, 0.1)
     assert ctrl.params.task_gain == (2.0, 2.0, 2.0, 0.5, 0.5, 0.5)
+
+
+def test_null_space_at_a_singular_configuration(model: mujoco.MjModel, q_def: np.ndarray) -> None:
+    """Arm stretched straight up (shoulder_lift = -π/2, elbow = 0): the whole-body J loses the
+    vertical direction (σ_min/σ_max ≈ 4e-10, rank 5 at rcond 1e-9). The null-space part still
+    has J q̇_null ≈ 0, the damping is at its maximum, and the result equals the plain mink one."""
+    q = q_def.copy()
+    q[4], q[5] = -np.pi / 2, 0.0
+    J = _geometric_jacobian(model, q)
+    sv = np.linalg.svd(J, compute_uv=False)
+    assert sv[-1] / sv[0] < 1e-9
+    p, quat = _ee_pose(model, q)
+    params = WholeBodyParams()
+    ctrl = WholeBodyController(model, q_def, params)
+    plain = PlainMinkWholeBody(model, q_def, params)
+    for p_d in (p, p + np.array([0.05, 0.02, -0.03])):
+        a = ctrl.compute(q, p_d, quat, np.zeros(6), DT)
+        b = plain.compute(q, p_d, quat, np.zeros(6), DT)
+        assert a.ok and b.ok
+        assert a.damping == pytest.approx(params.damping_max, rel=1e-6)
+        assert np.linalg.norm(a.qdot_null) > 1e-3
+        assert np.linalg.norm(J @ a.qdot_null) < 1e-10
+        np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=1e-8)

@@ -527,6 +527,7 @@ class WholeBodyController:
         self._A = np.zeros((0, _NV))
         self._sense = np.zeros(_NV, dtype=np.intc)
         self._diag = np.arange(_NV) * (_NV + 1)
+        self._vdt = np.zeros(_NV)
         self._J_a = np.zeros((6, 6))
         self._AAt = np.zeros((6, 6))
         self._JJt = np.zeros((6, 6))
@@ -587,16 +588,18 @@ class WholeBodyController:
 
         # Box bounds on Δq: VelocityLimit ∩ ConfigurationLimit.
         g = self._gain_q
+        vdt = np.multiply(self._vmax, dt, out=self._vdt)
         ub = np.subtract(self._q_upper, q_arr, out=self._ub)
         ub *= g
-        np.minimum(ub, self._vmax * dt, out=ub)
+        np.minimum(ub, vdt, out=ub)
         lb = np.subtract(self._q_lower, q_arr, out=self._lb)
         lb *= g
-        np.maximum(lb, -self._vmax * dt, out=lb)
+        np.negative(vdt, out=vdt)
+        np.maximum(lb, vdt, out=lb)
 
         zeros = np.zeros(_NV)
         error = task.error.copy()
-        if np.any(lb > ub):
+        if (lb > ub).any():
             return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
         x, _, exitflag, _ = daqp.solve(
             H, f, self._A, ub, lb, self._sense, primal_tol=self.params.qp_primal_tol
@@ -604,7 +607,8 @@ class WholeBodyController:
         if exitflag < 1:
             return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
         # Clip away what is left of the solver's primal tolerance, then Δq -> q̇.
-        qdot_task = np.clip(x, lb, ub)
+        qdot_task = np.minimum(x, ub)
+        np.maximum(qdot_task, lb, out=qdot_task)
         qdot_task /= dt
 
         qdot_null, s = self._null_space(J, q_arr, qdot_task, lb / dt, ub / dt)

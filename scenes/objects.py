@@ -348,13 +348,17 @@ class ObjectChain:
         k = np.concatenate([np.full(nv, k_v), np.full(nv, k_l)])
         c = np.array([joint_damping(params, ki) for ki in k])
         if np.any(k > model.jnt_stiffness[self.jnt_ids] * (1 + 1e-9)):
-            self._ramp_from = data.qpos[self.qpos_adr].copy()
-            self._ramp_t = 0.0
-            model.qpos_spring[self.qpos_adr] = self._ramp_from
+            self.adopt_current_shape(model, data)
         model.jnt_stiffness[self.jnt_ids] = k
         model.dof_damping[self.dof_adr] = c
         model.geom_rgba[self.geom_ids] = params.rgba
         self.params = params
+
+    def adopt_current_shape(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Make the current shape the rest shape, then ramp it back to straight (``relax_s``)."""
+        self._ramp_from = data.qpos[self.qpos_adr].copy()
+        self._ramp_t = 0.0
+        model.qpos_spring[self.qpos_adr] = self._ramp_from
 
     def set_bending(
         self,

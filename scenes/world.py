@@ -284,6 +284,16 @@ class WorldIds:
         )
 
 
+def _preset_deformability(params: ObjectParams) -> float | None:
+    """d of a preset's bending stiffness, None when ``params`` bends like no preset."""
+    d = DEFORMABILITY_OF_PRESET.get(params.name)
+    if d is None:
+        return None
+    ei_v, ei_l = bending_from_deformability(d)
+    same = np.isclose(ei_v, params.ei_vertical_nm2) and np.isclose(ei_l, params.ei_lateral_nm2)
+    return d if same else None
+
+
 def _resample_bending(angles: np.ndarray, n_old: int, n_new: int) -> np.ndarray:
     """Hinge angles of an N_new chain with (approximately) the shape of an N_old chain.
 
@@ -337,7 +347,7 @@ class World:
         self.human = HumanIndex.from_model(self.model)
         self.chain = ObjectChain(self.model, params, relax_s=self.relax_s)
         self.key_home = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
-        self.deformability: float | None = DEFORMABILITY_OF_PRESET.get(params.name)
+        self.deformability: float | None = _preset_deformability(params)
         """Current deformability d in [0, 1], or None for custom bending stiffness."""
 
     # --- state -------------------------------------------------------------------------
@@ -444,7 +454,7 @@ class World:
         params = _as_params(obj)
         if params.same_topology(self.chain.params):
             self.chain.set_params(self.model, self.data, params)
-            self.deformability = DEFORMABILITY_OF_PRESET.get(params.name)
+            self.deformability = _preset_deformability(params)
             return False
         old_model, old_data, old_chain = self.model, self.data, self.chain
         old_n = old_chain.params.n_segments
@@ -470,6 +480,8 @@ class World:
         d.mocap_pos[:] = old_data.mocap_pos
         d.mocap_quat[:] = old_data.mocap_quat
         d.qpos[self.chain.qpos_adr] = _resample_bending(bend, old_n, params.n_segments)
+        # A stiff new object must not spring straight at once: relax from the current shape.
+        self.chain.adopt_current_shape(m, d)
         mujoco.mj_forward(m, d)
         return True
 

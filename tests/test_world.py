@@ -212,3 +212,19 @@ def test_params_validation() -> None:
     model = spec.compile()
     for name in HUMAN_JOINTS:
         assert model.actuator(name).gainprm[0] == 800.0
+
+
+def test_rebuild_into_a_stiffer_object_while_bent_gives_no_spike() -> None:
+    """Rope (N = 16, sagging) -> rigid with N = 20: rebuilt, relaxed from the current shape
+    (measured peak 19.9 N vs 14.8 N static)."""
+    w = World("rope")
+    w.step(1500)
+    f_static = float(np.linalg.norm(w.ft_force_world()))
+    assert w.set_preset(dataclasses.replace(OBJECT_PRESETS["rigid"], n_segments=20)) is True
+    assert w.chain.relaxing and w.deformability == 0.0
+    peak = 0.0
+    for _ in range(1500):
+        w.step()
+        peak = max(peak, float(np.linalg.norm(w.ft_force_world())))
+    assert w.warnings() == {}
+    assert peak < 3.0 * f_static, (peak, f_static)

@@ -13,13 +13,23 @@ whatever the bending stiffness. Each hinge carries a linear spring and damper
     c = max(c_min, r · k)     [N·m·s/rad] (c_min = 0.005, r = 0.01 s)
 
 with its own EI per axis, so a flat strip (soft vertically, stiff sideways) is anisotropic.
-``c >= k · dt`` keeps the chain stable under ``implicitfast`` at dt = 2 ms even for
-EI = 7000 N·m² (the stiff spring relaxes with time constant ``c / k = 10 ms``; see
-``/work/shared/notes/platform-notes.md``). Behaviour (sag, buckling on push, taut rope on
-pull) comes from the physics of this chain, not from scripted forces.
+``c >= k · dt`` keeps the chain stable at dt = 2 ms even for EI = 7000 N·m² (the stiff
+spring relaxes with time constant ``c / k = 10 ms``; see
+``/work/shared/notes/platform-notes.md``). The open chain is stable under ``implicitfast``;
+the full world, where the human closes the loop with a weld, uses ``discrete``
+(:mod:`scenes.world`). Behaviour (sag, buckling on push, taut rope on pull) comes from the
+physics of this chain, not from scripted forces: ``tests/test_objects.py`` checks a
+cantilever's tip deflection against the discrete beam ``P l³/EI Σ j²`` within 1 %.
 
-Default segment count: N = 16 (≈ 36 µs per ``mj_step`` in the full world; the closed-loop
-prototype calibrated the ``partial`` preset at N = 16; N = 20 moves the buckling load).
+Default segment count: N = 16 (≈ 50-80 µs per ``mj_step`` in the full world on this 2-core
+machine; the closed-loop prototype calibrated the ``partial`` preset at N = 16; N = 20 moved
+its push buckling).
+
+Calibration of ``partial`` (physical parameters only): EI_vert 0.7 / EI_lat 300 N·m² gave
+the paper's alpha per interval in the closed-loop prototype (``aci-closed-loop.md``). Its
+F/T transmission (``tests/test_transmission.py``, % of rigid): pull 97, push 40 (buckles),
+sideways 80, lift/lower 8-13. Lower EI_lat lowers the sideways share (30: 59 %, 100: 76 %,
+with EI_vert 0.7) but raised the sideways alpha above the paper's there.
 
 Presets (same length 1.1 m, mass 1.0 kg, radius 15 mm and N, so switching between them is a
 parameter change at runtime):

@@ -16,13 +16,14 @@ Assembly
   (solref 5 ms, solimp 0.99-0.999): the human side's compliance is the wrist (20 N·m/rad)
   and the arm impedance (500 N/m). There is one loop closure only, so a rigid object is not
   over-constrained (no two stiff welds).
-* Integrator ``discrete`` (dt 2 ms, as ``scene.xml``'s ``implicitfast`` otherwise): the
+* Integrator ``discrete`` instead of ``scene.xml``'s ``implicitfast`` (same dt, 2 ms): the
   closed loop robot - chain - weld - human wrist was *unstable* under ``implicitfast``
-  (measured here: rope diverged within 3 s, partial grew a lateral oscillation over 10 s,
-  for weld time constants 4-50 ms), because ``implicitfast`` solves the constraint with the
-  plain inertia while the chain's joint damping (c >> I/dt) acts through the implicit one.
-  ``discrete`` solves the constraints in the same implicit metric: every preset rests and
-  is driven with no warning, at ≈ 50 µs per step.
+  (measured here: the rope diverged with mjWARN_BADQACC within 3 s, the partial strip grew
+  a lateral oscillation over 10 s, for weld time constants 4-50 ms; only ``Euler`` or
+  removing the wrist DoF avoided it). ``implicitfast`` solves the constraint with the plain
+  inertia and integrates with the damped one, and the chain's joints are heavily damped
+  (c >> I/dt); ``discrete`` solves constraints and damping in one metric. With it every
+  preset rests and is driven without a warning, at ≈ 50-80 µs per step.
 * Keyframe ``home``: the robot's ``home`` (carrying posture, ee at (0.95, 0, 1.0) m), the
   object straight along the grasp's x axis, the hand and its target at the object's end.
   A model opened in a viewer starts at ``qpos0`` (arm stretched): load key ``home``.

@@ -68,10 +68,13 @@ positive definite in the 3-D redundant directions). :math:`k` is continuous in :
 with :math:`W_3 = \mathrm{diag}(0_3, 1_6)` (no posture on the base, so the base follows the arm)
 and :math:`Z` the right singular vectors of :math:`J` whose singular values are at most
 ``null_space_rcond`` × the largest (the Moore-Penrose projector: an orthogonal projector of norm 1
-even near singularities, and :math:`J N = 0` exactly up to round-off). mink's QP is a weighted
-sum, so this strict priority is added around it. To keep the limits, the null-space part is scaled
-by the largest :math:`s \in [0, 1]` with :math:`\underline{b} \le \dot q_1 + s\,\dot q_n \le
-\overline{b}` (all limits are boxes, so :math:`s` is closed-form):
+even near singularities, and :math:`J N = 0` exactly up to round-off). Away from singularities
+the same projection is computed as :math:`\dot q_0 - J^\top (J J^\top)^{-1} J \dot q_0` by a
+Cholesky factorisation, used only when the residual :math:`\|J \dot q_n\|` is at round-off.
+mink's QP is a weighted sum, so this strict priority is added around it. To keep the limits,
+the null-space part is scaled by the largest :math:`s \in [0, 1]` with
+:math:`\underline{b} \le \dot q_1 + s\,\dot q_n \le \overline{b}` (all limits are boxes, so
+:math:`s` is closed-form):
 
 .. math::
 
@@ -469,7 +472,9 @@ class WholeBodyController:
 
     Build once per robot-only model; :meth:`compute` is called every control step. Constant
     parts (weights, limit boxes from mink's limits, solver arrays) are cached; each step runs
-    forward kinematics, one site Jacobian, a 9×9 QP (daqp, box bounds) and a 6×9 SVD.
+    forward kinematics, one site Jacobian, a 9×9 QP (daqp, box bounds) and the null-space
+    projection (a 6×6 Cholesky of J Jᵀ; the SVD of J when that is not accurate, i.e. at or
+    near a singularity of the whole-body Jacobian).
     """
 
     def __init__(

@@ -212,6 +212,24 @@ def test_task_jacobian_matches_finite_differences(model: mujoco.MjModel, q_def: 
         )
 
 
+def test_mink_frame_jacobian_is_body_frame(model: mujoco.MjModel, q_def: np.ndarray) -> None:
+    """Why the task uses mj_jacSite: mink's get_frame_jacobian is the body-frame Jacobian
+    diag(Rᵀ, Rᵀ) [J_p; J_ω], not the world-frame one the world-frame pose error needs."""
+    import mink
+
+    rng = np.random.default_rng(10)
+    cfg = mink.Configuration(model)
+    for _ in range(5):
+        q = _random_arm_state(rng, q_def, 1.0)
+        cfg.update(q)
+        R = cfg.data.site("ee").xmat.reshape(3, 3)
+        J_world = _geometric_jacobian(model, q)
+        J_body = cfg.get_frame_jacobian("ee", "site")
+        np.testing.assert_allclose(J_body[:3], R.T @ J_world[:3], atol=1e-12)
+        np.testing.assert_allclose(J_body[3:], R.T @ J_world[3:], atol=1e-12)
+        assert np.abs(J_body - J_world).max() > 1e-2
+
+
 def test_manipulability_and_damping_law(model: mujoco.MjModel, q_def: np.ndarray) -> None:
     params = WholeBodyParams()
     ctrl = WholeBodyController(model, q_def, params)
@@ -330,8 +348,8 @@ def test_ramp_tracking_kinematic(
 ) -> None:
     """0.5 m/s ramp for 4 s, q integrated at dt = 2 ms: steady-state error (last 1 s) < 1 cm.
 
-    Measured: about 1e-5 m (the feed-forward leaves only the damping bias and the Euler
-    step)."""
+    Measured: ≤ 7e-6 m in all four directions (the feed-forward leaves only the damping
+    bias and the Euler step)."""
     ctrl = WholeBodyController(model, q_def)
     p0, quat0 = _ee_pose(model, q_def)
     v = 0.5 * np.asarray(direction) / np.linalg.norm(direction)
@@ -349,7 +367,8 @@ def test_ramp_tracking_kinematic(
 
 def test_ramp_tracking_in_mujoco_with_arm_servo(q_def: np.ndarray) -> None:
     """The same 0.5 m/s +x ramp closed in MuJoCo (scene.xml, velocity actuators on the base,
-    ArmServo on the arm, 2 ms): steady-state error over the last second < 1 cm."""
+    ArmServo on the arm, 2 ms): steady-state error over the last second < 1 cm (measured
+    1.3 mm; the base travels ≈ 1.98 m of the 2 m)."""
     scene = mujoco.MjModel.from_xml_path(str(ROBOT_SCENE_XML))
     data = mujoco.MjData(scene)
     robot = load_robot_model()

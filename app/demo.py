@@ -1,0 +1,124 @@
+"""``cocarry demo``: the session, its real-time runner, a viser server and the UI, together.
+
+:func:`start_demo` builds and starts everything and returns a :class:`Demo` handle (tests and
+the screenshot tool use it); :func:`run_demo` does the same, prints the URL and blocks until
+Ctrl-C. The server binds 127.0.0.1 unless told otherwise: anyone who can reach the port can
+drive the simulation, so binding another interface prints a warning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import threading
+from typing import TextIO
+
+import viser
+
+from app.runner import SessionRunner
+from app.session import Session, SessionParams
+from app.ui import DemoUI
+
+__all__ = ["LOOPBACK_HOSTS", "Demo", "demo_url", "run_demo", "start_demo"]
+
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+"""Hosts that keep the demo on this machine."""
+
+
+def demo_url(host: str, port: int) -> str:
+    """The URL to open for a server bound to ``host``:``port``."""
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+    if ":" in shown:
+        shown = f"[{shown}]"
+    return f"http://{shown}:{port}"
+
+
+@dataclasses.dataclass
+class Demo:
+    """A running demo: stop it with :meth:`stop` (frees the port)."""
+
+    session: Session
+    runner: SessionRunner
+    server: viser.ViserServer
+    ui: DemoUI
+
+    @property
+    def port(self) -> int:
+        """The TCP port the server listens on."""
+        return int(self.server.get_port())
+
+    @property
+    def url(self) -> str:
+        """The URL to open."""
+        return demo_url(str(self.server.get_host()), self.port)
+
+    def stop(self) -> None:
+        """Stop rendering, the control loop and the web server (idempotent)."""
+        self.ui.close()
+        self.runner.stop()
+        self.server.stop()
+
+
+def start_demo(
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    params: SessionParams | None = None,
+    speed: float = 1.0,
+    render_hz: float = 30.0,
+    out: TextIO | None = None,
+) -> Demo:
+    """Build the session, runner, server and UI, and start the loops.
+
+    Args:
+        host: Interface to bind; 127.0.0.1 keeps the demo on this machine.
+        port: TCP port; 0 picks a free one.
+        params: Session parameters (object, controller, ...); defaults if None.
+        speed: Initial simulation speed (simulated s per wall s), e.g. 0.25, 0.5, 1 or 2.
+        render_hz: Render rate of the 3D view [Hz].
+        out: Where the non-loopback warning goes (``sys.stderr`` if None).
+
+    Returns:
+        The running :class:`Demo`.
+    """
+    if host not in LOOPBACK_HOSTS:
+        print(
+            f"WARNING: binding {host!r}: anyone who can reach port {port} on this machine's "
+            "network can open the demo and drive the simulation. Use --host 127.0.0.1 to keep "
+            "it local.",
+            file=sys.stderr if out is None else out,
+            flush=True,
+        )
+    session = Session(params)
+    runner = SessionRunner(session, speed=speed)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    try:
+        ui = DemoUI(server, session, set_speed=runner.set_speed, render_hz=render_hz, speed=speed)
+    except BaseException:
+        server.stop()
+        raise
+    runner.start()
+    ui.start()
+    return Demo(session=session, runner=runner, server=server, ui=ui)
+
+
+def run_demo(
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    params: SessionParams | None = None,
+    speed: float = 1.0,
+    render_hz: float = 30.0,
+) -> int:
+    """Run the demo until Ctrl-C; prints the URL. Returns the exit status (0)."""
+    demo = start_demo(host=host, port=port, params=params, speed=speed, render_hz=render_hz)
+    print(f"cocarry demo: open {demo.url} in a browser (Ctrl-C to stop)", flush=True)
+    try:
+        stop = threading.Event()
+        while not stop.wait(1.0):
+            if not demo.runner.running:  # pragma: no cover - the runner never dies by design
+                print("cocarry demo: the control loop stopped", file=sys.stderr)
+                return 1
+    except KeyboardInterrupt:
+        print("\ncocarry demo: stopping", flush=True)
+    finally:
+        demo.stop()
+    return 0

@@ -1,0 +1,185 @@
+"""Screenshot of the live demo in a real headless browser (Debian's chromium via playwright).
+
+Usage::
+
+    .venv/bin/python -m app.screenshot static/screenshot.png
+
+starts the demo on a free loopback port, opens it in ``/usr/bin/chromium`` (headless,
+SwiftShader WebGL; never ``playwright install``), waits for the first WebGL render, lets the
+hand pull the object sideways for a few seconds so alpha and the force arrow show something,
+and saves the page as a PNG. The helpers here (free port, browser launch, waiting for a
+non-blank canvas, pointing the camera) are shared with ``tests/test_browser.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import shutil
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CHROMIUM",
+    "canvas_std",
+    "chromium_path",
+    "dismiss_notifications",
+    "free_port",
+    "launch_chromium",
+    "main",
+    "scene_canvas_png",
+    "take_screenshot",
+    "wait_for_render",
+]
+
+CHROMIUM = "/usr/bin/chromium"
+"""Debian's chromium (``apt-get install chromium``)."""
+
+
+def chromium_path() -> str | None:
+    """Path of the chromium binary to drive, or None when it is not installed.
+
+    ``COCARRY_CHROMIUM`` overrides the default ``/usr/bin/chromium``.
+    """
+    path = os.environ.get("COCARRY_CHROMIUM", CHROMIUM)
+    if Path(path).is_file() and os.access(path, os.X_OK):
+        return path
+    found = shutil.which("chromium")
+    return found
+
+
+def free_port() -> int:
+    """A TCP port that is free on 127.0.0.1 right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def launch_chromium(playwright: Any, executable: str | None = None) -> Any:
+    """Launch headless chromium from its system path (WebGL2 through SwiftShader).
+
+    Raises:
+        FileNotFoundError: chromium is not installed.
+    """
+    path = executable or chromium_path()
+    if path is None:
+        raise FileNotFoundError(f"chromium not found at {CHROMIUM} (apt-get install chromium)")
+    return playwright.chromium.launch(
+        executable_path=path, headless=True, args=["--no-sandbox", "--disable-dev-shm-usage"]
+    )
+
+
+def canvas_std(png: bytes) -> float:
+    """Standard deviation of the grey levels of a PNG (0 for a blank image)."""
+    from PIL import Image  # pillow comes with rerun-sdk
+
+    image = Image.open(io.BytesIO(png)).convert("L")
+    return float(np.asarray(image, dtype=float).std())
+
+
+def scene_canvas_png(page: Any, timeout_s: float = 20.0) -> bytes:
+    """PNG of the 3D view: the largest canvas on the page (the charts are canvases too).
+
+    Uses a clipped page screenshot: an element screenshot waits for the canvas to be
+    "stable", which a continuously rendering WebGL canvas never is.
+    """
+    boxes = [c.bounding_box() for c in page.locator("canvas").all()]
+    boxes = [b for b in boxes if b is not None and b["width"] > 0 and b["height"] > 0]
+    if not boxes:
+        raise LookupError("no canvas on the page yet")
+    box = max(boxes, key=lambda b: b["width"] * b["height"])
+    return page.screenshot(clip=box, timeout=timeout_s * 1000)
+
+
+def wait_for_render(page: Any, timeout_s: float = 45.0, min_std: float = 8.0) -> float:
+    """Wait until the viser WebGL canvas shows a non-blank picture.
+
+    Returns:
+        The grey-level standard deviation of the 3D view once rendered.
+
+    Raises:
+        TimeoutError: No non-blank render within ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    page.wait_for_selector("canvas", timeout=timeout_s * 1000)
+    std = 0.0
+    while time.monotonic() < deadline:
+        try:
+            std = canvas_std(scene_canvas_png(page))
+        except Exception:  # canvas re-created while React mounts
+            std = 0.0
+        if std >= min_std:
+            return std
+        time.sleep(0.5)
+    raise TimeoutError(f"the WebGL canvas stayed blank for {timeout_s} s (std {std:.1f})")
+
+
+def dismiss_notifications(page: Any) -> None:
+    """Close viser's toasts (e.g. 'Software WebGL rendering detected')."""
+    for button in page.locator(".mantine-Notification-closeButton").all():
+        with contextlib.suppress(Exception):  # it may have closed itself meanwhile
+            button.click(timeout=1000)
+
+
+def take_screenshot(
+    out: Path,
+    width: int = 1400,
+    height: int = 850,
+    settle_s: float = 4.0,
+    timeout_s: float = 60.0,
+) -> Path:
+    """Start the demo headless, render it in chromium and save a PNG at ``out``."""
+    from playwright.sync_api import sync_playwright
+
+    from app.commands import SetHandTarget
+    from app.demo import start_demo
+
+    demo = start_demo(host="127.0.0.1", port=free_port())
+    try:
+        with sync_playwright() as p:
+            browser = launch_chromium(p)
+            try:
+                page = browser.new_page(viewport={"width": width, "height": height})
+                page.goto(demo.url, wait_until="load")
+                wait_for_render(page, timeout_s=timeout_s)
+                # Move the hand sideways and a little down: the partial object bends,
+                # alpha rises and the force arrow shows the human's pull.
+                start = demo.session.latest().p_world_target
+                demo.session.submit(SetHandTarget.of(start + np.array([0.15, 0.25, -0.05])))
+                time.sleep(settle_s)
+                dismiss_notifications(page)
+                time.sleep(0.5)
+                out.parent.mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=str(out))
+            finally:
+                browser.close()
+    finally:
+        demo.stop()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.screenshot OUT.png``: see the module docstring."""
+    parser = argparse.ArgumentParser(prog="python -m app.screenshot", description=__doc__)
+    parser.add_argument("out", type=Path, nargs="?", default=Path("static/screenshot.png"))
+    parser.add_argument("--width", type=int, default=1400)
+    parser.add_argument("--height", type=int, default=850)
+    parser.add_argument("--settle-s", type=float, default=4.0, help="sim time before the shot")
+    args = parser.parse_args(argv)
+    if chromium_path() is None:
+        print(f"chromium not found at {CHROMIUM}: apt-get install chromium", file=sys.stderr)
+        return 2
+    path = take_screenshot(args.out, args.width, args.height, args.settle_s)
+    print(f"saved {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -539,9 +539,7 @@ class DemoUI:
             depth_test=False,
             position=_xyz(snap.p_world_target),
         )
-        self.gizmo.on_update(self._on_gizmo_update)
-        self.gizmo.on_drag_start(self._on_gizmo_drag_start)
-        self.gizmo.on_drag_end(self._on_gizmo_drag_end)
+        self.gizmo.on_update(self._on_gizmo_event)
         self.force_arrow = scene.add_arrows(
             "/arrows/f_h",
             _arrow(snap.p_world_ee, snap.f_h, _FORCE_SCALE_M_N, 0.01),
@@ -584,7 +582,7 @@ class DemoUI:
     # ------------------------------------------------------------------ panel
     def _build_panel(self, snap: Snapshot) -> None:
         gui = self.server.gui
-        gui.configure_theme(control_layout="fixed", control_width="medium", show_logo=False)
+        gui.configure_theme(control_width="medium", show_logo=False, show_share_button=False)
         self.status = gui.add_markdown("**starting…**")
 
         with gui.add_folder("Object & controller"):
@@ -756,23 +754,25 @@ class DemoUI:
         if factor is not None and self._set_speed is not None:
             self._set_speed(factor)
 
-    def _on_gizmo_update(self, event: Any) -> None:
+    def _on_gizmo_event(self, event: Any) -> None:
+        """Drag start/update/end from any client: forward the target, track who drags."""
         try:
-            if event.client_id is not None:
-                self._dragging[int(event.client_id)] = time.monotonic()
-            self._last_user_target_t = time.monotonic()
+            now = time.monotonic()
+            phase = getattr(event, "phase", "update")
+            cid = getattr(event, "client_id", None)
+            if phase == "end":
+                if cid is not None:
+                    self._dragging.pop(int(cid), None)
+                self._last_user_target_t = now
+                return
+            if cid is not None:
+                self._dragging[int(cid)] = now
+            if phase == "start":
+                return
+            self._last_user_target_t = now
             self.session.submit(cmd.SetHandTarget.of(np.asarray(self.gizmo.position, float)))
         except Exception:  # the session validates values; here we only never crash
             _LOG.exception("gizmo update failed")
-
-    def _on_gizmo_drag_start(self, event: Any) -> None:
-        if event.client_id is not None:
-            self._dragging[int(event.client_id)] = time.monotonic()
-
-    def _on_gizmo_drag_end(self, event: Any) -> None:
-        if event.client_id is not None:
-            self._dragging.pop(int(event.client_id), None)
-        self._last_user_target_t = time.monotonic()
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         pass

@@ -42,7 +42,7 @@ def _run(cmd: list[str | Path], **kwargs) -> int:
 
 def ensure_venv() -> None:
     """Create ``.venv`` and install the project into it unless it is up to date."""
-    if sys.version_info < (3, 10):
+    if sys.version_info < (3, 10):  # noqa: UP036 (tasks.py runs on any python3)
         sys.exit(f"cocarry needs Python >= 3.10, this is {sys.version.split()[0]}")
     if not PY.exists():
         print(f"creating {VENV}", flush=True)

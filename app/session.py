@@ -24,7 +24,7 @@ import dataclasses
 import math
 import queue
 import threading
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import mujoco
 import numpy as np
@@ -91,10 +91,10 @@ class SessionParams:
         workspace: Allowed region for the hand target.
     """
 
-    object: Annotated[Literal["rigid", "partial", "rope"], tyro.conf.arg(prefix_name=False)] = (
+    object: Annotated[str, tyro.conf.arg(prefix_name=False, metavar="{rigid,partial,rope}")] = (
         "partial"
     )
-    controller: Annotated[Literal["aci", "admittance"], tyro.conf.arg(prefix_name=False)] = "aci"
+    controller: Annotated[str, tyro.conf.arg(prefix_name=False, metavar="{aci,admittance}")] = "aci"
     control_dt_s: float = 0.002
     settle_s: float = 5.0
     tare_average_s: float = 0.5
@@ -213,7 +213,7 @@ class Session:
         n_settle = round(settle_s / self.model.opt.timestep)
         n_tare = max(1, round(self.params.tare_average_s / self.model.opt.timestep))
         self._hold_robot()
-        w.step(n_settle)
+        w.settle(n_settle * self.model.opt.timestep)
         self.wrench.tare_begin()
         for _ in range(n_tare):
             w.step(1)
@@ -388,7 +388,7 @@ class Session:
         self._qp_ok = bool(result.ok)
         out = self.safety.filter(result.qdot, float(np.linalg.norm(f_h)), self._qp_ok, dt)
         self._qdot = out.qdot
-        state = str(out.state.value if hasattr(out.state, "value") else out.state)
+        state = str(out.state)
         if state != self._safety_state and state in ("protective_stop", "qp_failed"):
             self.notice(f"protective stop: {out.reason}")
         self._safety_state, self._safety_reason = state, out.reason

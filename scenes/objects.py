@@ -31,8 +31,9 @@ F/T transmission (``tests/test_transmission.py``, % of rigid): pull 97, push 40 
 sideways 80, lift/lower 8-13. Lower EI_lat lowers the sideways share (30: 59 %, 100: 76 %,
 with EI_vert 0.7) but raised the sideways alpha above the paper's there.
 
-Presets (same length 1.1 m, mass 1.0 kg, radius 15 mm and N, so switching between them is a
-parameter change at runtime):
+Presets (same length 1.1 m, radius 15 mm and N, so switching between them is a parameter
+change at runtime; mass 1.0 kg, the rope 0.25 kg, held with 0.2 m of slack, see
+``ObjectParams.hold_slack_m``):
 
 ========  =====================  ====================  ==========================================
 preset    EI vertical [N·m²]     EI lateral [N·m²]     meaning
@@ -106,6 +107,10 @@ class ObjectParams:
     """Lower bound c_min of the joint damping [N·m·s/rad]."""
     marker_inset_m: float = 0.05
     """Distance of the marker sites in from each end [m]."""
+    hold_slack_m: float = 0.0
+    """How much closer than ``length_m`` a person holds the two ends at rest [m]: a rope is
+    carried hanging, not stretched (a straight inextensible rope would be under several
+    newtons of tension that the F/T tare hides and a push releases). 0 for stiff objects."""
     rgba: tuple[float, float, float, float] = (0.85, 0.45, 0.15, 1.0)
     """Colour of the capsules."""
 
@@ -129,6 +134,8 @@ class ObjectParams:
             )
         if not self.min_damping_nms_rad > 0:
             raise ValueError(f"min_damping_nms_rad must be > 0, got {self.min_damping_nms_rad}")
+        if not 0 <= self.hold_slack_m < self.length_m / 2:
+            raise ValueError(f"hold_slack_m must be in [0, length_m / 2), got {self.hold_slack_m}")
         if not 0 <= self.marker_inset_m < self.length_m / 2:
             raise ValueError(
                 f"marker_inset_m must be in [0, length_m / 2), got {self.marker_inset_m}"
@@ -141,8 +148,8 @@ class ObjectParams:
 
     def same_topology(self, other: ObjectParams) -> bool:
         """True when ``other`` differs only in what can change at runtime (bending, damping,
-        colour, name)."""
-        keep = ("length_m", "mass_kg", "radius_m", "n_segments", "marker_inset_m")
+        mass, hold slack, colour, name)."""
+        keep = ("length_m", "radius_m", "n_segments", "marker_inset_m")
         return all(getattr(self, f) == getattr(other, f) for f in keep)
 
 
@@ -152,7 +159,12 @@ OBJECT_PRESETS: Mapping[str, ObjectParams] = {
     ),
     "partial": ObjectParams(name="partial", ei_vertical_nm2=0.7, ei_lateral_nm2=300.0),
     "rope": ObjectParams(
-        name="rope", ei_vertical_nm2=1e-3, ei_lateral_nm2=1e-3, rgba=(0.9, 0.8, 0.35, 1.0)
+        name="rope",
+        mass_kg=0.25,
+        ei_vertical_nm2=1e-3,
+        ei_lateral_nm2=1e-3,
+        hold_slack_m=0.2,
+        rgba=(0.9, 0.8, 0.35, 1.0),
     ),
 }
 """The three presets of the paper (rigid aluminium profile, the partial strip, rope)."""
@@ -347,10 +359,12 @@ class ObjectChain:
 
         Raises:
             ValueError: ``params`` has another topology (see :meth:`ObjectParams.same_topology`).
+
+        A different mass is applied at once (the F/T bias changes: re-tare afterwards).
         """
         if not params.same_topology(self.params):
             raise ValueError(
-                "params change the chain's topology (length, mass, radius, n_segments, ...): "
+                "params change the chain's topology (length, radius, n_segments, ...): "
                 "rebuild the model instead"
             )
         k_v, k_l = joint_stiffness(params)
@@ -362,7 +376,18 @@ class ObjectChain:
         model.jnt_stiffness[self.jnt_ids] = k
         model.dof_damping[self.dof_adr] = c
         model.geom_rgba[self.geom_ids] = params.rgba
+        if params.mass_kg != self.params.mass_kg:
+            self._set_mass(model, params.mass_kg)
         self.params = params
+
+    def _set_mass(self, model: mujoco.MjModel, mass_kg: float) -> None:
+        """Spread ``mass_kg`` over the segments at runtime (inertia scaled with it)."""
+        scale = mass_kg / float(model.body_mass[self.body_ids].sum())
+        model.body_mass[self.body_ids] *= scale
+        model.body_inertia[self.body_ids] *= scale
+        # Derived constants (subtree masses, ...) on a scratch MjData: mj_setConst moves
+        # the data it is given to qpos0.
+        mujoco.mj_setConst(model, mujoco.MjData(model))
 
     def adopt_current_shape(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Make the current shape the rest shape, then ramp it back to straight (``relax_s``)."""

@@ -348,6 +348,7 @@ class World:
         self.human = HumanIndex.from_model(self.model)
         self.chain = ObjectChain(self.model, params, relax_s=self.relax_s)
         self.key_home = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        self._grasp_home = _robot_home_grasp()[2]
         self.deformability: float | None = _preset_deformability(params)
         """Current deformability d in [0, 1], or None for custom bending stiffness."""
 
@@ -366,6 +367,30 @@ class World:
     def human_target_home(self) -> np.ndarray:
         """The hand target at home (the object's far end) [m], Shape (3,)."""
         return self.model.key_mpos[self.key_home, 3 * self.human.mocap_id :][:3].copy()
+
+    def rest_target(self) -> np.ndarray:
+        """Where a person holds the far end at rest [m], Shape (3,): the home target moved
+        ``hold_slack_m`` toward the robot along the object (a rope hangs, a rod is straight)."""
+        home = self.human_target_home
+        direction = home - self._grasp_home
+        direction /= np.linalg.norm(direction)
+        return home - self.object_params.hold_slack_m * direction
+
+    def settle(self, seconds: float, ramp_s: float = 1.5) -> None:
+        """Let the object settle for ``seconds`` [s] with the robot holding its set-points.
+
+        The hand target first moves (minimum jerk, over ``ramp_s``) from where it is to
+        :meth:`rest_target`, so a rope is lowered into its hanging shape, then holds.
+        """
+        dt = self.model.opt.timestep
+        start = self.human_target.copy()
+        goal = self.rest_target()
+        n = round(seconds / dt)
+        n_ramp = max(1, round(min(ramp_s, 0.5 * seconds) / dt))
+        for k in range(n):
+            s = min(1.0, (k + 1) / n_ramp)
+            self.set_human_target(start + (10 * s**3 - 15 * s**4 + 6 * s**5) * (goal - start))
+            self.step(1)
 
     def reset(self) -> None:
         """Reset to keyframe ``home`` (straight object, rest shape straight)."""

@@ -13,12 +13,12 @@ Measured here (dt 2 ms, discrete integrator, N = 16, human 500 N/m / 40 N·s/m, 
 =========  ===============  ===============  ===============
 direction  rigid            partial          rope
 =========  ===============  ===============  ===============
-pull       49.5 (100 %)     47.9 (97 %)      41.4 (84 %)
-push       49.5 (100 %)     19.9 (40 %)      6.4 (13 %)
-left       23.9 (100 %)     19.2 (80 %)      2.0 (8 %)
-right      23.9 (100 %)     19.2 (80 %)      2.0 (8 %)
-lift       27.6 (100 %)     2.2 (8 %)        1.6 (6 %)
-lower      27.7 (100 %)     3.5 (13 %)       2.3 (8 %)
+pull       49.5 (100 %)     47.9 (97 %)      48.5 (98 %)
+push       49.5 (100 %)     19.9 (40 %)      3.2 (6 %)
+left       23.9 (100 %)     19.2 (80 %)      1.1 (4 %)
+right      23.9 (100 %)     19.2 (80 %)      1.1 (4 %)
+lift       27.6 (100 %)     2.2 (8 %)        0.7 (3 %)
+lower      27.7 (100 %)     3.5 (13 %)       1.4 (5 %)
 =========  ===============  ===============  ===============
 
 Run ``.venv/bin/python tests/test_transmission.py`` to print the table and the ``mj_step``
@@ -121,7 +121,7 @@ def test_rigid_transmits_in_all_directions() -> None:
 
 
 def test_rope_transmits_only_when_pulled_taut() -> None:
-    """Rope: pull 84 % of rigid (taut), push 13 %, side 8 %, lift/lower 6-8 %."""
+    """Rope: pull 98 % of rigid (taut), push 6 %, side 4 %, lift/lower 3-5 %."""
     assert _ratio("rope", "pull") > 0.6
     for d in ("push", "left", "right", "lift", "lower"):
         assert _ratio("rope", d) < 0.2, d
@@ -140,7 +140,8 @@ def test_partial_transmits_on_pull_and_little_vertically() -> None:
 
 
 def _bend_rope() -> tuple[World, float]:
-    """Rope settled at home, then the target moved 5 cm sideways and held: held and bent."""
+    """Rope settled at home (held straight: no slack), then the target moved 5 cm sideways and
+    held: held and bent (the bends gather at the ends of the taut light rope)."""
     w = _settled("rope")
     p0 = w.human_target
     n = 250
@@ -148,13 +149,13 @@ def _bend_rope() -> tuple[World, float]:
         w.set_human_target(p0 + np.array([0.0, 0.05, 0.0]) * _min_jerk((i + 1) / n))
         w.step()
     w.step(500)
-    assert np.abs(w.chain.bending_angles(w.data)).max() > 0.3  # sagged and bent
+    assert np.abs(w.chain.bending_angles(w.data)).max() > 0.1  # bent
     return w, float(np.linalg.norm(w.ft_force_world()))
 
 
 def test_rope_to_rigid_at_runtime_gives_no_force_spike() -> None:
-    """Rope -> rigid while held and bent: peak |F| <= 3x the static |F| (measured 1.12x:
-    16.9 N vs 15.0 N).
+    """Rope -> rigid while held and bent: peak |F| <= 3x the static |F| (measured 1.32x:
+    10.1 N vs 7.7 N).
 
     The rest shape is set to the current shape, then relaxed to straight over 2 s.
     """

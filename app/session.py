@@ -272,11 +272,16 @@ class Session:
         if isinstance(c, cmd.SetHandTarget):
             self._set_target(np.asarray(c.p_world, dtype=float))
         elif isinstance(c, cmd.SetObject):
+            mass_before = self.world.object_params.mass_kg
             rebuilt = self.world.set_preset(c.preset)
             if rebuilt:
                 self._bind_world()
                 self.model_version += 1
             self.notice(f"object: {c.preset}")
+            if self.world.object_params.mass_kg != mass_before:
+                # The F/T bias holds the object's weight: a lighter or heavier object would
+                # read as a human force, so re-tare (the robot holds still meanwhile).
+                self._begin_retare()
         elif isinstance(c, cmd.SetDeformability):
             d = float(c.value)
             if not (math.isfinite(d) and 0.0 <= d <= 1.0):

@@ -90,3 +90,23 @@ def test_alpha_stays_in_unit_interval_and_loop_is_finite(obj: str) -> None:
     assert np.all(np.isfinite(rows))
     alpha = rows[:, COLUMN["alpha"]]
     assert np.all((alpha >= 0.0) & (alpha <= 1.0))
+
+
+def test_switching_to_a_lighter_object_retares_and_does_not_drift() -> None:
+    """rigid (1 kg) -> rope (0.25 kg) changes the F/T bias by ~3.7 N: the session re-tares
+    instead of reading the lost weight as a human force (which would drive the robot at
+    ~0.12 m/s)."""
+    from app.commands import SetObject
+
+    session = Session(SessionParams(object="rigid", controller="admittance"))
+    session.run(0.5)
+    base0 = session.latest().base_pose.copy()
+    ee0 = session.latest().p_world_ee.copy()
+    session.submit(SetObject("rope"))
+    session.run(3.0)
+    snap = session.latest()
+    assert snap.object_name == "rope"
+    assert any("tared" in n for n in snap.notices)
+    assert np.linalg.norm(snap.p_world_ee - ee0) < 0.03
+    assert np.linalg.norm(snap.base_pose[:2] - base0[:2]) < 0.03
+    assert snap.f_h_norm < 1.0

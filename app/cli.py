@@ -1,59 +1,106 @@
-"""The ``cocarry`` command line (tyro): ``demo``, ``trial``, ``study``, ``bench``."""
+"""The ``cocarry`` command line (tyro): ``demo``, ``trial``, ``study``, ``bench``.
+
+Every flag comes from a frozen dataclass: the subcommand's own fields plus the nested
+:class:`~app.session.SessionParams` (``--object``, ``--controller`` and
+``--session.<group>.<param>`` for every control-law parameter, with the paper's defaults).
+Subcommands whose module has not landed yet exit with status 2 and say so.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import sys
-from typing import Annotated
+from typing import Annotated, Any, Union
 
 import tyro
 
-__all__ = ["main"]
+from app.session import SessionParams
+
+__all__ = ["Demo", "main"]
 
 
 @dataclasses.dataclass(frozen=True)
 class Demo:
-    """Start the interactive browser demo (viser)."""
+    """Start the interactive browser demo (viser): drag the human hand, switch objects."""
 
     host: str = "127.0.0.1"
-    """Interface to bind; 127.0.0.1 keeps the demo on this machine."""
+    """Interface to bind. 127.0.0.1 keeps the demo on this machine; 0.0.0.0 lets anyone on
+    the network drive the simulation (a warning is printed)."""
     port: int = 8080
     """TCP port of the web server."""
+    speed: float = 1.0
+    """Simulation speed (simulated seconds per wall second): 0.25, 0.5, 1 or 2."""
+    render_hz: float = 30.0
+    """Scene update rate sent to the browsers [Hz]."""
+    session: SessionParams = dataclasses.field(default_factory=SessionParams)
+    """Object, controller and every control-law parameter."""
+
+    def run(self) -> int:
+        """Run the demo until Ctrl-C."""
+        if self.host not in ("127.0.0.1", "localhost", "::1"):
+            print(
+                f"WARNING: binding {self.host}: anyone who can reach this machine on port "
+                f"{self.port} can drive the simulation.",
+                file=sys.stderr,
+            )
+        from app.demo import run_demo
+
+        return run_demo(
+            host=self.host,
+            port=self.port,
+            params=self.session,
+            speed=self.speed,
+            render_hz=self.render_hz,
+        )
 
 
-@dataclasses.dataclass(frozen=True)
-class Trial:
-    """Run one headless trial of the paper's experiment with a virtual human."""
+def _optional(module: str, name: str) -> Any:
+    """The subcommand class ``module.name``, or None while that module does not exist."""
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ModuleNotFoundError as error:
+        if error.name != module:
+            raise
+        return None
 
 
-@dataclasses.dataclass(frozen=True)
-class Study:
-    """Run the paper's study (subjects x controllers x repetitions) with virtual humans."""
+def _not_yet(sub: str) -> Any:
+    """A placeholder subcommand that says it is not implemented and exits with status 2."""
+
+    def run(self: Any) -> int:
+        del self
+        print(f"cocarry {sub}: not implemented yet", file=sys.stderr)
+        return 2
+
+    return dataclasses.make_dataclass(
+        f"NotYet{sub.title()}",
+        [],
+        frozen=True,
+        namespace={"run": run, "__doc__": f"({sub}: not implemented yet)"},
+    )
 
 
-@dataclasses.dataclass(frozen=True)
-class Bench:
-    """Measure the cost of physics, QP, ACI and the full control cycle."""
-
-
-Command = (
-    Annotated[Demo, tyro.conf.subcommand("demo")]
-    | Annotated[Trial, tyro.conf.subcommand("trial")]
-    | Annotated[Study, tyro.conf.subcommand("study")]
-    | Annotated[Bench, tyro.conf.subcommand("bench")]
-)
-
-
-def _not_implemented(name: str) -> int:
-    print(f"cocarry {name}: not implemented yet", file=sys.stderr)
-    return 2
+def _commands() -> dict[str, Any]:
+    commands: dict[str, Any] = {"demo": Demo}
+    for sub, module, name in (
+        ("trial", "app.experiment", "Trial"),
+        ("study", "app.study", "Study"),
+        ("bench", "app.bench", "Bench"),
+    ):
+        cls = _optional(module, name)
+        commands[sub] = _not_yet(sub) if cls is None else cls
+    return commands
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run the chosen subcommand; returns the exit status."""
-    cmd = tyro.cli(Command, args=argv)  # type: ignore[arg-type]
-    name = type(cmd).__name__.lower()
-    return _not_implemented(name)
+    argv = sys.argv[1:] if argv is None else argv
+    commands = _commands()
+    options = tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, cls in commands.items())
+    union: Any = Union[options]  # noqa: UP007 (a runtime-built union)
+    cmd = tyro.cli(union, args=argv, config=(tyro.conf.OmitSubcommandPrefixes,))
+    return int(cmd.run())
 
 
 if __name__ == "__main__":

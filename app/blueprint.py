@@ -1,0 +1,173 @@
+"""The rerun entity tree of a cocarry session and the default viewer layout shipped with it.
+
+Entity paths mirror the viser scene (``/mj``, ``/track``, ``/arrows``) and scalar entities end
+in the paper's symbols, so a user finds a signal by its notation:
+
+* ``/aci/alpha`` (eq. 5), ``/aci/f_h`` (``F_H``: series x, y, z, norm) [N],
+  ``/aci/v_h/{x,y,z}``, ``/aci/v_adm/{x,y,z}``, ``/aci/v_d/{x,y,z}`` [m/s] (one entity per axis,
+  so the per-axis plots overlay the three velocities), ``/aci/x_d`` (x, y, z) [m];
+* ``/robot/x_ee`` (x, y, z) [m], ``/robot/base`` (pose x [m], y [m], yaw [rad] and the
+  commanded planar speed [m/s]), ``/robot/qdot`` (the 9 commanded joint velocities after
+  safety, by joint name) [m/s, rad/s], ``/robot/status`` (QP ok 0/1; safety 0 ok, 1 clamped,
+  2 protective stop, 3 QP failed);
+* ``/human/f_arm`` (x, y, z): the force the human's arm applies to the hand [N];
+* ``/loop/rtf``: real-time factor of the control loop (0 headless);
+* 3D (world frame): ``/mj/robot`` (Boxes3D, Cylinders3D, Capsules3D) and ``/mj/human``
+  (Boxes3D, Capsules3D, Ellipsoids3D: hand and target ghost): every visible link geom, sizes
+  and colours static, poses per frame; ``/mj/object`` (the carried object's capsules, per
+  frame: it deforms, its colour follows alpha and its segment count changes with the
+  preset), ``/mj/x_d`` (desired end-effector position), ``/arrows/f_h`` (at the
+  end-effector, 0.02 m/N),
+  ``/arrows/velocities`` (``v_h`` at the hand, ``v_adm`` and ``v_d`` at the end-effector,
+  1 m per m/s, same colours as the plots), ``/track/{path,centreline}``;
+* ``/events``: text log (object/controller/parameter switches, reset, tare, protective stops).
+
+Timelines: ``sim_time`` (duration: simulated time since the session started,
+``step * control_dt_s``, monotonic across resets) and ``step`` (sequence: control step).
+"""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+__all__ = [
+    "ALPHA",
+    "ARROWS",
+    "AXES",
+    "BASE",
+    "EVENTS",
+    "F_ARM",
+    "F_H",
+    "F_H_ARROW",
+    "MJ",
+    "OBJECT",
+    "QDOT",
+    "RTF",
+    "STATUS",
+    "STEP_TIMELINE",
+    "TIME_TIMELINE",
+    "TRACK",
+    "VELOCITIES",
+    "VELOCITY_ARROWS",
+    "X_D",
+    "X_D_POINT",
+    "X_EE",
+    "default_blueprint",
+    "velocity_entity",
+]
+
+TIME_TIMELINE = "sim_time"
+"""Duration timeline: simulated time since the session started [s] (monotonic)."""
+STEP_TIMELINE = "step"
+"""Sequence timeline: control step."""
+
+ALPHA = "/aci/alpha"
+F_H = "/aci/f_h"
+X_D = "/aci/x_d"
+VELOCITIES = ("v_h", "v_adm", "v_d")
+"""The three velocities of the ACI (eq. 6: ``v_d = v_adm + alpha v_h``)."""
+AXES = ("x", "y", "z")
+X_EE = "/robot/x_ee"
+BASE = "/robot/base"
+QDOT = "/robot/qdot"
+STATUS = "/robot/status"
+F_ARM = "/human/f_arm"
+RTF = "/loop/rtf"
+EVENTS = "/events"
+MJ = "/mj"
+OBJECT = "/mj/object"
+X_D_POINT = "/mj/x_d"
+ARROWS = "/arrows"
+F_H_ARROW = "/arrows/f_h"
+VELOCITY_ARROWS = "/arrows/velocities"
+TRACK = "/track"
+
+
+def velocity_entity(name: str, axis: str) -> str:
+    """Entity of one axis of a velocity, e.g. ``/aci/v_h/x``."""
+    if name not in VELOCITIES or axis not in AXES:
+        raise ValueError(
+            f"unknown velocity {name!r}/{axis!r}; valid: {', '.join(VELOCITIES)} x "
+            f"{', '.join(AXES)}"
+        )
+    return f"/aci/{name}/{axis}"
+
+
+def _window(seconds: float) -> list[rrb.VisibleTimeRange]:
+    """A sliding window of ``seconds`` ending at the time cursor (both timelines)."""
+    steps = round(seconds / 0.002)
+    return [
+        rrb.VisibleTimeRange(
+            TIME_TIMELINE,
+            start=rrb.TimeRangeBoundary.cursor_relative(seconds=-seconds),
+            end=rrb.TimeRangeBoundary.cursor_relative(),
+        ),
+        rrb.VisibleTimeRange(
+            STEP_TIMELINE,
+            start=rrb.TimeRangeBoundary.cursor_relative(seq=-steps),
+            end=rrb.TimeRangeBoundary.cursor_relative(),
+        ),
+    ]
+
+
+def default_blueprint(window_s: float = 20.0) -> rrb.Blueprint:
+    """The layout shipped with the app.
+
+    Left: the 3D scene above the event log. Right: alpha, ``F_H``, one plot per axis with
+    ``v_h``, ``v_adm`` and ``v_d`` overlaid, and tabs with the tracking (``x_d`` vs the
+    end-effector), the base, the joint velocities and the loop status.
+
+    Args:
+        window_s: Width of the plots' sliding time window, ending at the cursor [s], > 0.
+    """
+    if not window_s > 0:
+        raise ValueError(f"window_s must be > 0 s, got {window_s}")
+    win = _window(window_s)
+    velocity_plots = [
+        rrb.TimeSeriesView(
+            name=f"v {axis} [m/s]",
+            origin="/aci",
+            contents=[velocity_entity(v, axis) for v in VELOCITIES],
+            time_ranges=win,
+        )
+        for axis in AXES
+    ]
+    details = rrb.Tabs(
+        rrb.TimeSeriesView(name="x_d vs EE [m]", origin="/", contents=[X_D, X_EE], time_ranges=win),
+        rrb.TimeSeriesView(name="base", origin=BASE, time_ranges=win),
+        rrb.TimeSeriesView(name="joint velocities", origin=QDOT, time_ranges=win),
+        rrb.TimeSeriesView(
+            name="QP / safety / RTF", origin="/", contents=[STATUS, RTF], time_ranges=win
+        ),
+        rrb.TimeSeriesView(name="human arm force [N]", origin=F_ARM, time_ranges=win),
+    )
+    scene = rrb.Spatial3DView(
+        name="scene",
+        origin="/",
+        contents=[f"{MJ}/**", f"{ARROWS}/**", f"{TRACK}/**"],
+    )
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(
+            name="alpha",
+            origin=ALPHA,
+            axis_y=rrb.ScalarAxis(range=(0.0, 1.0), zoom_lock=True),
+            time_ranges=win,
+        ),
+        rrb.TimeSeriesView(name="F_H [N]", origin=F_H, time_ranges=win),
+        *velocity_plots,
+        details,
+        row_shares=[1, 1, 1, 1, 1, 1.4],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                scene,
+                rrb.TextLogView(name="events", origin=EVENTS),
+                row_shares=[3, 1],
+            ),
+            plots,
+            column_shares=[1.1, 1],
+        ),
+        rrb.TimePanel(timeline=TIME_TIMELINE),
+        collapse_panels=False,
+    )

@@ -186,7 +186,10 @@ class Session:
             for i in range(3, 9)
         ]
         self._arm_range = self.model.jnt_range[arm_joints].copy()
-        self._warn0 = np.array([w.number for w in self.data.warning])
+        # Cached views of data.warning[i]: iterating ``data.warning`` builds wrappers
+        # (≈ 250 µs per step here); reading ``.number`` of a cached one costs ≈ 0.2 µs.
+        self._warn_stats = [self.data.warning[i] for i in range(len(self.data.warning))]
+        self._warn0 = self._warning_counts()
 
     def reset(self, count: bool = True) -> None:
         """Home state, object re-grasped, settled and tared; controllers restarted."""
@@ -197,7 +200,7 @@ class Session:
         self.data.time = 0.0
         self._t0 = 0.0
         self._restart_controllers()
-        self._warn0 = np.array([x.number for x in self.data.warning])
+        self._warn0 = self._warning_counts()
         if count:
             self.resets += 1
 
@@ -412,12 +415,17 @@ class Session:
         self._q_des = q_des
         d.ctrl[self._robot_act[3:]] = self.servo.ctrl(q_des, qdot[3:])
 
+    def _warning_counts(self) -> list[int]:
+        """MuJoCo's warning counters (``data.warning[i].number``), one per warning type."""
+        return [w.number for w in self._warn_stats]
+
     def _check_divergence(self) -> None:
         d = self.data
-        warn = np.array([w.number for w in d.warning])
-        bad = not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel))
-        new = warn - self._warn0
-        if bad or np.any(new > 0):
+        warn = self._warning_counts()
+        # A sum is finite iff every element is (barring overflow near 1e308, diverged anyway).
+        bad = not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum()))
+        if bad or any(n > n0 for n, n0 in zip(warn, self._warn0, strict=True)):
+            new = np.array(warn) - np.array(self._warn0)
             names = [mujoco.mjtWarning(i).name for i in np.flatnonzero(new > 0)]
             why = ", ".join(names) if names else "non-finite state"
             self.notice(f"physics diverged ({why}); reset to home")

@@ -6,7 +6,7 @@ Usage::
 
 starts the demo on a free loopback port, opens it in ``/usr/bin/chromium`` (headless,
 SwiftShader WebGL; never ``playwright install``), waits for the first WebGL render, lets the
-hand pull the object sideways for a few seconds so alpha and the force arrow show something,
+hand sweep the object sideways so that alpha and the force arrow show something,
 and saves the page as a PNG. The helpers here (free port, browser launch, waiting for a
 non-blank canvas, pointing the camera) are shared with ``tests/test_browser.py``.
 """
@@ -14,12 +14,12 @@ non-blank canvas, pointing the camera) are shared with ``tests/test_browser.py``
 from __future__ import annotations
 
 import argparse
-import contextlib
 import io
 import os
 import shutil
 import socket
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -30,8 +30,8 @@ __all__ = [
     "CHROMIUM",
     "canvas_std",
     "chromium_path",
-    "dismiss_notifications",
     "free_port",
+    "hide_notifications",
     "launch_chromium",
     "main",
     "scene_canvas_png",
@@ -121,11 +121,21 @@ def wait_for_render(page: Any, timeout_s: float = 45.0, min_std: float = 8.0) ->
     raise TimeoutError(f"the WebGL canvas stayed blank for {timeout_s} s (std {std:.1f})")
 
 
-def dismiss_notifications(page: Any) -> None:
-    """Close viser's toasts (e.g. 'Software WebGL rendering detected')."""
-    for button in page.locator(".mantine-Notification-closeButton").all():
-        with contextlib.suppress(Exception):  # it may have closed itself meanwhile
-            button.click(timeout=1000)
+def hide_notifications(page: Any) -> None:
+    """Hide viser's toasts (e.g. 'Software WebGL rendering detected') with a style rule."""
+    page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
+
+
+def _sweep(session: Any, stop: threading.Event, period_s: float = 6.0) -> None:
+    """Move the hand target sideways and back, 0.3 m amplitude, until ``stop`` is set."""
+    from app.commands import SetHandTarget
+
+    start = np.asarray(session.latest().p_world_target, dtype=float)
+    t0 = time.monotonic()
+    while not stop.wait(0.05):
+        phase = 2 * np.pi * (time.monotonic() - t0) / period_s
+        offset = np.array([0.05 * (1 - np.cos(phase)), 0.3 * np.sin(phase), 0.0])
+        session.submit(SetHandTarget.of(start + offset))
 
 
 def take_screenshot(
@@ -138,7 +148,6 @@ def take_screenshot(
     """Start the demo headless, render it in chromium and save a PNG at ``out``."""
     from playwright.sync_api import sync_playwright
 
-    from app.commands import SetHandTarget
     from app.demo import start_demo
 
     demo = start_demo(host="127.0.0.1", port=free_port())
@@ -149,15 +158,19 @@ def take_screenshot(
                 page = browser.new_page(viewport={"width": width, "height": height})
                 page.goto(demo.url, wait_until="load")
                 wait_for_render(page, timeout_s=timeout_s)
-                # Move the hand sideways and a little down: the partial object bends,
-                # alpha rises and the force arrow shows the human's pull.
-                start = demo.session.latest().p_world_target
-                demo.session.submit(SetHandTarget.of(start + np.array([0.15, 0.25, -0.05])))
+                hide_notifications(page)
+                # Sweep the hand sideways and back (sinusoid) and shoot mid-motion: the
+                # partial object bends, alpha rises, the force arrow shows the human's pull.
+                stop = threading.Event()
+                sweeper = threading.Thread(
+                    target=_sweep, args=(demo.session, stop), name="sweep", daemon=True
+                )
+                sweeper.start()
                 time.sleep(settle_s)
-                dismiss_notifications(page)
-                time.sleep(0.5)
                 out.parent.mkdir(parents=True, exist_ok=True)
                 page.screenshot(path=str(out))
+                stop.set()
+                sweeper.join()
             finally:
                 browser.close()
     finally:

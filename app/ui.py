@@ -570,8 +570,9 @@ class DemoUI:
         self.force_label = scene.add_label(
             "/labels/f_h", "|F_H|", position=(0.95, 0.0, 1.2), font_screen_scale=0.8
         )
-        self.server.initial_camera.position = (1.2, -3.3, 2.2)
-        self.server.initial_camera.look_at = (1.7, 0.35, 0.6)
+        self.server.initial_camera.fov = math.radians(50.0)
+        self.server.initial_camera.position = (1.0, -2.9, 2.0)
+        self.server.initial_camera.look_at = (1.55, 0.3, 0.6)
 
     def _rebuild_renderer(self) -> None:
         model = self.session.model
@@ -852,8 +853,12 @@ class DemoUI:
 
     def _update_overlays(self, snap: Snapshot, alpha: float) -> None:
         ee = np.asarray(snap.p_world_ee, dtype=float)
-        self.force_arrow.points = _arrow(ee, snap.f_h, _FORCE_SCALE_M_N, 0.01)
         f = snap.f_h_norm
+        show_force = math.isfinite(f) and f * _FORCE_SCALE_M_N >= 0.01
+        if self.force_arrow.visible != show_force:
+            self.force_arrow.visible = show_force
+        if show_force:
+            self.force_arrow.points = _arrow(ee, snap.f_h, _FORCE_SCALE_M_N, 0.01)
         self.force_label.text = f"|F_H| = {f:.1f} N" if math.isfinite(f) else "|F_H| = ?"
         self.force_label.position = _xyz(ee + np.array([0.0, 0.0, 0.15]))
         mid = self.renderer.object_midpoint()

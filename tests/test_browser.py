@@ -1,0 +1,170 @@
+"""The demo in a real browser: Debian's chromium, headless, driven by playwright (issue 4).
+
+One demo (real Session, runner, ViserServer, UI) and one page are shared by the tests, since
+the first WebGL render through SwiftShader takes several seconds. Without chromium the tests
+skip, unless ``COCARRY_REQUIRE_BROWSER=1`` (set by ``.ci/run``), which turns that into a
+failure. Never ``playwright install``: the browser is the system's ``/usr/bin/chromium``.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.screenshot import (
+    canvas_std,
+    chromium_path,
+    free_port,
+    launch_chromium,
+    scene_canvas_png,
+    wait_for_render,
+)
+
+pytestmark = pytest.mark.browser
+
+VIEWPORT = {"width": 1000, "height": 700}
+RENDER_TIMEOUT_S = 150.0  # SwiftShader on a loaded 2-core machine can be slow
+REACH_TIMEOUT_S = 60.0
+
+
+def _require_browser() -> str:
+    path = chromium_path()
+    required = os.environ.get("COCARRY_REQUIRE_BROWSER", "") == "1"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        if required:
+            pytest.fail("COCARRY_REQUIRE_BROWSER=1 but playwright is not installed")
+        pytest.skip("playwright is not installed")
+    if path is None:
+        if required:
+            pytest.fail("COCARRY_REQUIRE_BROWSER=1 but /usr/bin/chromium is missing")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    return path
+
+
+def _wait(pred: Callable[[], bool], what: str, timeout_s: float = REACH_TIMEOUT_S) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+class Browser:
+    """The running demo and a rendered page on it."""
+
+    def __init__(self, demo: Any, page: Any, first_render_std: float) -> None:
+        self.demo = demo
+        self.page = page
+        self.first_render_std = first_render_std
+
+    @property
+    def session(self) -> Any:
+        return self.demo.session
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Browser]:
+    path = _require_browser()
+    from playwright.sync_api import sync_playwright
+
+    from app.demo import start_demo
+
+    # Quarter speed: the control loop then leaves most of the 2 cores to SwiftShader; every
+    # check here is about the browser reaching the session, not about dynamics.
+    demo = start_demo(host="127.0.0.1", port=free_port(), speed=0.25)
+    try:
+        with sync_playwright() as p:
+            chromium = launch_chromium(p, path)
+            try:
+                page = chromium.new_page(viewport=VIEWPORT)  # type: ignore[arg-type]
+                page.goto(demo.url, wait_until="load")
+                std = wait_for_render(page, timeout_s=RENDER_TIMEOUT_S)
+                yield Browser(demo, page, std)
+            finally:
+                chromium.close()
+    finally:
+        demo.stop()
+
+
+def test_page_loads_and_the_webgl_canvas_is_not_blank(browser: Browser) -> None:
+    assert browser.first_render_std >= 8.0
+    assert browser.page.get_by_text("Connected").count() >= 1
+    assert len(browser.demo.server.get_clients()) == 1
+    assert browser.demo.ui.frame_errors == 0
+
+
+def test_clicking_reset_reaches_the_server(browser: Browser) -> None:
+    before = browser.session.latest().resets
+    browser.page.get_by_role("button", name="Reset").click(timeout=REACH_TIMEOUT_S * 1000)
+    _wait(lambda: browser.session.latest().resets > before, "the reset to reach the session")
+
+
+def test_selecting_rope_reaches_the_session(browser: Browser) -> None:
+    page = browser.page
+    assert browser.session.latest().object_name != "rope"
+    page.get_by_label("Object", exact=True).click(timeout=REACH_TIMEOUT_S * 1000)
+    page.get_by_role("option", name="rope", exact=True).click(timeout=REACH_TIMEOUT_S * 1000)
+    _wait(lambda: browser.session.latest().object_name == "rope", "rope to reach the session")
+    assert browser.demo.ui.object_dropdown.value == "rope"
+
+
+def _red_arrow_column(png: bytes) -> int | None:
+    """Column of the gizmo's red (x) arrow on the canvas's centre row, right of centre."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    cy, cx = h // 2, w // 2
+    r, g = img[..., 0], img[..., 1]
+    red = (r > 170) & (g < 100) & (r - g > 100)
+    band = red[cy - 8 : cy + 9, cx + 5 : cx + w // 3]
+    cols = np.nonzero(band.any(axis=0))[0]
+    if cols.size < 10:
+        return None
+    return int(np.median(cols)) + cx + 5
+
+
+def test_dragging_the_gizmo_moves_the_hand_target(browser: Browser) -> None:
+    """Point the camera from the server so the gizmo sits at the canvas centre with its x
+    arrow pointing right, find that arrow on a screenshot, drag it right with the mouse."""
+    page, demo = browser.page, browser.demo
+    target = np.asarray(browser.session.latest().p_world_target, dtype=float)
+    for client in demo.server.get_clients().values():
+        client.camera.position = tuple(target + np.array([0.0, -1.6, 0.0]))
+        client.camera.look_at = tuple(target)  # after position: keeps looking at the gizmo
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+    column: list[int] = []
+
+    def arrow_visible() -> bool:
+        col = _red_arrow_column(scene_canvas_png(page))
+        if col is not None:
+            column.append(col)
+        return col is not None
+
+    _wait(arrow_visible, "the gizmo's x arrow at the canvas centre", timeout_s=RENDER_TIMEOUT_S)
+    box = page.locator("canvas").first.bounding_box()
+    assert box is not None
+    x0, y0 = box["x"] + column[-1], box["y"] + box["height"] // 2
+    before = np.asarray(browser.session.latest().p_world_target, dtype=float)
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(x0 + 10 * k, y0)
+        time.sleep(0.06)  # the client sends at most one drag message per 50 ms
+    page.mouse.up()
+    _wait(
+        lambda: browser.session.latest().p_world_target[0] - before[0] > 0.05,
+        "the dragged target to reach the session",
+    )
+    moved = browser.session.latest().p_world_target - before
+    assert moved[0] > 0.05 and abs(moved[1]) < 0.05 and abs(moved[2]) < 0.05, moved
+    assert canvas_std(scene_canvas_png(page)) >= 8.0

@@ -200,6 +200,9 @@ class Session:
         self.data.time = 0.0
         self._t0 = 0.0
         self._restart_controllers()
+        # The reset tared the sensor itself: a runtime tare still pending (e.g. from an object
+        # switch just before) would otherwise hold the robot until its old deadline.
+        self._cancel_retare()
         self._warn0 = self._warning_counts()
         if count:
             self.resets += 1
@@ -332,8 +335,21 @@ class Session:
             )
         self.world.set_human_target(q)
 
+    def _cancel_retare(self) -> None:
+        """Forget a pending runtime tare (its hold and any samples collected so far)."""
+        self._hold_until_t = -1.0
+        self._tare_from_t = -1.0
+        if hasattr(self, "_tare_open"):
+            del self._tare_open
+
     def _begin_retare(self) -> None:
-        """Hold the robot for ``retare_settle_s`` + ``tare_average_s`` while taring."""
+        """Hold the robot for ``retare_settle_s`` + ``tare_average_s`` while taring.
+
+        A tare already collecting (another switch within its window) starts over: its samples
+        were taken with the previous object and would bias the new tare.
+        """
+        if hasattr(self, "_tare_open"):
+            del self._tare_open
         t = self.data.time
         self._tare_from_t = t + self.params.retare_settle_s
         self._hold_until_t = self._tare_from_t + self.params.tare_average_s

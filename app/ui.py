@@ -18,13 +18,15 @@ Scene
   rigid-blue (0) to deformable-orange (1), with the value in a label.
 * The human hand's translation gizmo (sets the hand *target* with
   :class:`~app.commands.SetHandTarget`), the target's ghost (the ``human_target`` mocap geom)
-  next to the actual hand, the wrist force ``F_H`` as an arrow at the end-effector scaled to
-  ``|F_H|`` and optional arrows for ``v_h`` (at the hand), ``v_adm`` and ``v_d`` (at the EE).
+  and a thin line from it to the actual hand (the arm impedance's stretch), the wrist force
+  ``F_H`` as an arrow at the end-effector scaled to ``|F_H|`` and optional arrows for ``v_h``
+  (at the hand), ``v_adm`` and ``v_d`` (at the EE).
 """
 
 from __future__ import annotations
 
 import collections
+import colorsys
 import dataclasses
 import importlib.resources
 import logging
@@ -100,14 +102,18 @@ class SessionLike(Protocol):
 def alpha_rgb(alpha: float) -> tuple[int, int, int]:
     """Object colour for ``alpha`` in [0, 1]: rigid-blue (0) to deformable-orange (1).
 
-    Non-finite values give the rigid colour; values outside [0, 1] are clipped.
+    The hue turns from blue through violet and magenta to orange at full saturation, so an
+    intermediate alpha reads as a clear mix rather than as grey. Non-finite values give the
+    rigid colour; values outside [0, 1] are clipped.
     """
     a = float(alpha) if math.isfinite(alpha) else 0.0
     a = min(1.0, max(0.0, a))
-    r, g, b = (
-        round(c0 + a * (c1 - c0))
-        for c0, c1 in zip(ALPHA_RIGID_RGB, ALPHA_DEFORMABLE_RGB, strict=True)
-    )
+    h0, s0, v0 = colorsys.rgb_to_hsv(*(c / 255 for c in ALPHA_RIGID_RGB))
+    h1, s1, v1 = colorsys.rgb_to_hsv(*(c / 255 for c in ALPHA_DEFORMABLE_RGB))
+    if h1 < h0:
+        h1 += 1.0  # turn the short way round, through magenta, not back through green
+    rgb = colorsys.hsv_to_rgb((h0 + a * (h1 - h0)) % 1.0, s0 + a * (s1 - s0), v0 + a * (v1 - v0))
+    r, g, b = (round(255 * c) for c in rgb)
     return (r, g, b)
 
 
@@ -255,6 +261,11 @@ class _Batch:
     last_positions: np.ndarray | None = None
     last_wxyzs: np.ndarray | None = None
     last_rgb: tuple[int, int, int] | None = None
+
+    @property
+    def rotation_invariant(self) -> bool:
+        """Uniformly scaled spheres: orientation updates change nothing on screen."""
+        return self.shape == "sphere" and all(sx == sy == sz for sx, sy, sz in self.scales)
 
 
 class GeomRenderer:
@@ -406,7 +417,9 @@ class GeomRenderer:
             if batch.last_positions is None or not np.array_equal(pos32, batch.last_positions):
                 batch.handle.batched_positions = pos32
                 batch.last_positions = pos32
-            if batch.last_wxyzs is None or not np.array_equal(wxyz32, batch.last_wxyzs):
+            if batch.last_wxyzs is not None and batch.rotation_invariant:
+                pass  # uniform spheres look the same in any orientation: save the message
+            elif batch.last_wxyzs is None or not np.array_equal(wxyz32, batch.last_wxyzs):
                 batch.handle.batched_wxyzs = wxyz32
                 batch.last_wxyzs = wxyz32
             if batch.kind == "object" and object_rgb is not None and object_rgb != batch.last_rgb:
@@ -540,6 +553,12 @@ class DemoUI:
             position=_xyz(snap.p_world_target),
         )
         self.gizmo.on_update(self._on_gizmo_event)
+        self.offset_line = scene.add_line_segments(
+            "/human/target_to_hand",
+            np.stack([snap.p_world_target, snap.p_world_hand])[None].astype(np.float32),
+            colors=(50, 120, 220),
+            thickness=0.006,
+        )
         self.force_arrow = scene.add_arrows(
             "/arrows/f_h",
             _arrow(snap.p_world_ee, snap.f_h, _FORCE_SCALE_M_N, 0.01),
@@ -571,8 +590,8 @@ class DemoUI:
             "/labels/f_h", "|F_H|", position=(0.95, 0.0, 1.2), font_screen_scale=0.8
         )
         self.server.initial_camera.fov = math.radians(50.0)
-        self.server.initial_camera.position = (1.0, -2.9, 2.0)
-        self.server.initial_camera.look_at = (1.55, 0.3, 0.6)
+        self.server.initial_camera.position = (2.6, -2.9, 2.3)
+        self.server.initial_camera.look_at = (1.9, 0.4, 0.5)
 
     def _rebuild_renderer(self) -> None:
         model = self.session.model
@@ -861,6 +880,9 @@ class DemoUI:
             self.force_arrow.points = _arrow(ee, snap.f_h, _FORCE_SCALE_M_N, 0.01)
         self.force_label.text = f"|F_H| = {f:.1f} N" if math.isfinite(f) else "|F_H| = ?"
         self.force_label.position = _xyz(ee + np.array([0.0, 0.0, 0.15]))
+        target, hand = np.asarray(snap.p_world_target), np.asarray(snap.p_world_hand)
+        if np.all(np.isfinite(target)) and np.all(np.isfinite(hand)):
+            self.offset_line.points = np.stack([target, hand])[None].astype(np.float32)
         mid = self.renderer.object_midpoint()
         if mid is None:
             mid = (ee + np.asarray(snap.p_world_hand, dtype=float)) / 2

@@ -10,7 +10,9 @@ msgpack frames from the server, plain msgpack messages to it).
 from __future__ import annotations
 
 import collections
+import colorsys
 import dataclasses
+import io
 import math
 import socket
 import threading
@@ -195,9 +197,12 @@ def test_alpha_colour_runs_from_rigid_blue_to_deformable_orange() -> None:
     assert alpha_rgb(1.0) == ALPHA_DEFORMABLE_RGB
     assert alpha_rgb(-3.0) == ALPHA_RIGID_RGB and alpha_rgb(7.0) == ALPHA_DEFORMABLE_RGB
     assert alpha_rgb(float("nan")) == ALPHA_RIGID_RGB
-    mid = np.array(alpha_rgb(0.5), dtype=float)
-    expected = (np.array(ALPHA_RIGID_RGB) + np.array(ALPHA_DEFORMABLE_RGB)) / 2
-    assert np.allclose(mid, expected, atol=0.5)
+    hues = []
+    for a in np.linspace(0.0, 1.0, 11):
+        h, sat, _ = colorsys.rgb_to_hsv(*(c / 255 for c in alpha_rgb(float(a))))
+        assert sat > 0.6, f"alpha {a:.1f} looks grey"  # a mix never reads as 'no colour'
+        hues.append(h if h > 0.3 else h + 1.0)
+    assert np.all(np.diff(hues) > 0)  # monotone from blue via magenta to orange
 
 
 def test_track_is_the_papers_path() -> None:
@@ -260,6 +265,20 @@ def test_page_is_served_and_port_is_freed_on_stop() -> None:
         assert again.get_port() == port  # viser would move to the next port if it were taken
     finally:
         again.stop()
+
+
+def test_binding_beyond_loopback_warns() -> None:
+    out = io.StringIO()
+    demo = start_demo(host="0.0.0.0", port=free_port(), out=out)
+    try:
+        assert "anyone" in out.getvalue() and "127.0.0.1" in out.getvalue()
+        assert demo.url.startswith("http://127.0.0.1:")
+    finally:
+        demo.stop()
+    quiet = io.StringIO()
+    demo = start_demo(host="127.0.0.1", port=free_port(), out=quiet)
+    demo.stop()
+    assert quiet.getvalue() == ""
 
 
 def test_gui_has_the_controls(rig: Rig) -> None:

@@ -1,0 +1,240 @@
+"""The experiment (issue 6): path, subjects, the virtual human's rule, D_AM, one short trial."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.experiment import (
+    HUMAN_COLUMNS,
+    INTERVAL_KEYS,
+    INTERVAL_NAMES,
+    METRIC_KEYS,
+    MOVEMENT_NAMES,
+    PARAM_KEYS,
+    TIMESERIES_COLUMNS,
+    HumanBehaviour,
+    PathParams,
+    Trial,
+    VirtualHuman,
+    alignment_dam,
+    make_subject,
+    metrics_from_files,
+    min_jerk,
+    paper_path,
+    path_waypoints,
+    read_csv,
+    trial_metrics,
+)
+
+START = np.array([2.05, 0.0, 1.0])
+
+
+# ------------------------------------------------------------------------------------ path
+def test_path_is_the_papers_square_after_a_down_up() -> None:
+    p = PathParams(depth_m=0.3, side_m=1.0)
+    pts = path_waypoints(START, p, plane_height_m=1.04)
+    np.testing.assert_allclose(pts[1], START - [0, 0, 0.3])
+    np.testing.assert_allclose(pts[2], [2.05, 0.0, 1.04])
+    np.testing.assert_allclose(pts[3] - pts[2], [1.0, 0.0, 0.0])  # pull: away from the robot
+    np.testing.assert_allclose(pts[4] - pts[3], [0.0, 1.0, 0.0])  # right: +y (faces -x)
+    np.testing.assert_allclose(pts[5] - pts[4], [-1.0, 0.0, 0.0])  # push: toward the robot
+    np.testing.assert_allclose(pts[6], pts[2])  # left closes the square
+    assert np.allclose(pts[2:, 2], 1.04)  # the square lies on the carrying plane
+    moves = paper_path(START, p, plane_height_m=1.04)
+    assert tuple(m.name for m in moves) == MOVEMENT_NAMES
+    assert tuple(m.interval for m in moves) == (1, 1, 2, 3, 4, 5)
+    assert moves[1].length_m == pytest.approx(0.34)
+    mirrored = path_waypoints(START, PathParams(right_sign=-1))
+    assert mirrored[4, 1] == pytest.approx(-1.0)
+    with pytest.raises(ValueError, match="right_sign"):
+        PathParams(right_sign=0)
+
+
+def test_min_jerk_profile() -> None:
+    assert min_jerk(0.0) == 0.0 and min_jerk(1.0) == 1.0 and min_jerk(0.5) == 0.5
+    assert min_jerk(-1.0) == 0.0 and min_jerk(2.0) == 1.0
+    h = 1e-6  # peak velocity 1.875 at s = 0.5
+    assert (min_jerk(0.5 + h) - min_jerk(0.5 - h)) / (2 * h) == pytest.approx(1.875, rel=1e-6)
+
+
+# -------------------------------------------------------------------------------- subjects
+def test_subjects_are_seeded_distinct_and_in_their_ranges() -> None:
+    subjects = [make_subject(k) for k in range(1, 13)]
+    assert subjects == [make_subject(k) for k in range(1, 13)]  # seeded
+    assert make_subject(1, population_seed=1) != subjects[0]
+    assert len({s.peak_speed_m_s for s in subjects}) == 12
+    for s in subjects:
+        assert 0.30 <= s.peak_speed_m_s <= 0.65
+        assert 300 <= s.arm_stiffness_n_m <= 900
+        assert s.arm_damping_ns_m == pytest.approx(1.8 * math.sqrt(s.arm_stiffness_n_m))
+        assert 0.15 <= s.reaction_s <= 0.40
+        assert 0.03 <= s.align_tolerance_m <= 0.08
+        assert abs(s.plane_offset_m) <= 0.08
+    jittered = subjects[0].for_trial(3)
+    assert jittered == subjects[0].for_trial(3) and jittered != subjects[0].for_trial(4)
+    assert jittered.arm_stiffness_n_m == subjects[0].arm_stiffness_n_m
+
+
+# -------------------------------------------------------------------------- virtual human
+def _play(robot: str, behaviour: HumanBehaviour | None = None) -> tuple[VirtualHuman, float]:
+    """The virtual human against a kinematic robot (no physics): the hand is at its target,
+    the markers are the hand and the robot end; ``robot``: ``perfect`` (keeps the start
+    offset), ``stuck`` (never moves) or ``lagging`` (chases its place at 1/s)."""
+    dt = 0.002
+    subject = make_subject(1)
+    moves = paper_path(START, PathParams().scaled(0.5))
+    human = VirtualHuman(moves, subject, behaviour, dt)
+    offset0 = np.array([-1.0, 0.0, 0.0])
+    hand = START.copy()
+    rob = START + offset0
+    human.start(0.0, rob, hand)
+    t, deformation = 0.0, 0.0
+    for _ in range(200_000):
+        target = human.update(t)
+        if human.done:
+            break
+        if robot == "perfect":
+            rob = target + offset0
+        elif robot == "lagging":
+            rob = rob + dt * 1.0 * (target + offset0 - rob)
+        hand = target
+        t += dt
+        human.observe(rob, hand)
+        if human.phase == "align":
+            end = np.asarray(moves[human.index].end)
+            deformation = max(deformation, float(np.linalg.norm(target - end)))
+    assert human.done
+    return human, deformation
+
+
+def test_virtual_human_with_a_perfect_robot_never_realigns() -> None:
+    human, _ = _play("perfect")
+    assert human.realignments == 0
+    # Task time: every minimum-jerk movement plus one reaction time per corner.
+    b, s = human.behaviour, human.subject
+    moves = human.movements
+    expected = sum(max(b.min_move_s, 1.875 * m.length_m / s.peak_speed_m_s) for m in moves)
+    expected += len(moves) * s.reaction_s
+    assert human.t_end - human.t_start == pytest.approx(expected, abs=len(moves) * 0.0041)
+
+
+def test_virtual_human_realigns_a_lagging_robot_before_going_on() -> None:
+    human, deformation = _play("lagging")
+    assert human.realignments >= 1
+    assert 0 < deformation < human.behaviour.align_max_offset_m
+    assert human.timeouts == 0
+    assert human.align_time_s > 0
+
+
+def test_virtual_human_gives_up_on_a_stuck_robot_with_bounded_deformation() -> None:
+    b = HumanBehaviour(align_timeout_s=2.5)
+    human, deformation = _play("stuck", b)
+    # Misaligned after down, pull, right and push; up and left end where the robot expects
+    # the human (the start, 4 mm above for subject 1's plane).
+    assert human.realignments == human.timeouts == 4
+    assert human.align_time_s == pytest.approx(4 * b.align_timeout_s, abs=0.05)
+    # It pushed as far as it may (against a robot that never comes), and no further.
+    assert deformation == pytest.approx(b.align_max_offset_m, rel=1e-9)
+
+
+# --------------------------------------------------------------------------------- metrics
+def test_dam_of_a_known_offset_is_analytic() -> None:
+    """Human marker on a circle, robot marker at the start offset plus a rotating offset of
+    3 cm for the first half and 7 cm for the second: D_AM = 5 cm exactly."""
+    n = 1000
+    t = np.arange(1, n + 1) * 0.002
+    human = np.column_stack([2 + 0.5 * np.cos(t), 0.5 * np.sin(t), 1 + 0.1 * t])
+    offset0 = np.array([-1.1, 0.0, 0.02])
+    radius = np.where(np.arange(n) < n // 2, 0.03, 0.07)
+    phi = 3.0 * t
+    delta = radius[:, None] * np.column_stack([np.cos(phi), np.sin(phi), np.zeros(n)])
+    robot = human + offset0 + delta
+    start_h = np.array([2.5, 0.0, 1.0])
+    value = alignment_dam(robot, human, start_h + offset0, start_h)
+    assert value == pytest.approx(0.05, abs=1e-12)
+    # Both markers translated together: perfectly aligned.
+    assert alignment_dam(human + offset0, human, start_h + offset0, start_h) == pytest.approx(
+        0.0, abs=1e-12
+    )
+
+
+def test_trial_metrics_use_the_row_before_the_task_as_start() -> None:
+    dt = 0.002
+    n = 60
+    t = np.arange(1, n + 1) * dt
+    interval = np.array([0] * 10 + [1] * 10 + [2] * 10 + [3] * 10 + [4] * 5 + [5] * 5 + [0] * 10)
+    human = np.zeros((n, 3))
+    robot = np.tile([-1.0, 0.0, 0.0], (n, 1))
+    robot[10:, 1] = 0.02  # 2 cm sideways from the first task row on
+    f = np.zeros((n, 3))
+    f[:, 0] = np.arange(n)  # |F| = row index
+    hf = np.tile([0.0, 0.0, 3.0], (n, 1))
+    alpha = interval / 10.0
+    m = trial_metrics(t, interval, alpha, f, hf, robot, human, dt)
+    assert m["completion_time_s"] == pytest.approx(40 * dt)
+    assert m["alignment_m"] == pytest.approx(0.02)
+    assert m["effort_proxy_n"] == pytest.approx(3.0)
+    iv = m["intervals"]
+    assert [x["name"] for x in iv] == list(INTERVAL_NAMES)
+    assert iv[0]["t_start_s"] == pytest.approx(t[10] - dt)
+    assert iv[0]["t_end_s"] == pytest.approx(t[19]) == pytest.approx(iv[1]["t_start_s"])
+    assert iv[1]["force_mean_n"] == pytest.approx(np.mean(np.arange(20, 30)))
+    assert iv[4]["alpha_mean"] == pytest.approx(0.5)
+
+
+# ----------------------------------------------------------------------------------- trial
+def test_short_trial_writes_both_files_and_its_metrics_recompute(tmp_path: Path) -> None:
+    out = tmp_path / "trial"
+    rc = Trial(object="partial", controller="aci", subject=2, seed=0, out=out, scale=0.2).run()
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics) == list(METRIC_KEYS)
+    assert (metrics["object"], metrics["controller"]) == ("partial", "aci")
+    assert (metrics["subject"], metrics["seed"]) == (2, 0)
+    assert [list(iv) for iv in metrics["intervals"]] == [list(INTERVAL_KEYS)] * 5
+    assert [iv["name"] for iv in metrics["intervals"]] == list(INTERVAL_NAMES)
+    assert list(metrics["params"]) == list(PARAM_KEYS)
+    assert metrics["params"] == {
+        "dt_s": 0.002,
+        "mass_kg": 6.0,
+        "damping_ns_m": 30.0,
+        "window_s": 0.25,
+        "eps_m": 1e-4,
+    }
+    header = (out / "timeseries.csv").read_text().splitlines()[0]
+    assert header.split(",") == list(TIMESERIES_COLUMNS)
+    assert (out / "human.csv").read_text().splitlines()[0].split(",") == list(HUMAN_COLUMNS)
+
+    ts = read_csv(out / "timeseries.csv")
+    dt = np.diff(ts["t"])
+    np.testing.assert_allclose(dt, 0.002, atol=1e-9)  # one row per control step
+    lab = ts["interval"].astype(int)
+    assert lab[0] == 0 and lab[-1] == 0  # 0 before the first and after the last
+    task = lab[lab > 0]
+    assert np.all(np.diff(task) >= 0) and set(task) == {1, 2, 3, 4, 5}  # contiguous, in order
+    assert np.all((ts["alpha"] >= 0) & (ts["alpha"] <= 1))
+
+    again = metrics_from_files(out)
+    for key in ("completion_time_s", "alignment_m", "effort_proxy_n"):
+        assert again[key] == pytest.approx(metrics[key], rel=1e-7, abs=1e-9), key
+    for a, b in zip(again["intervals"], metrics["intervals"], strict=True):
+        for key in INTERVAL_KEYS[1:]:
+            assert a[key] == pytest.approx(b[key], rel=1e-7, abs=1e-9), (a["name"], key)
+    t_task = ts["t"][lab > 0]
+    assert metrics["completion_time_s"] == pytest.approx(t_task[-1] - t_task[0] + 0.002)
+    # The ACI carried the reduced path with the object on the track (band 2 cm).
+    assert metrics["alignment_m"] < 0.02
+
+
+def test_trial_rejects_bad_flags() -> None:
+    with pytest.raises(ValueError, match="valid objects"):
+        Trial(object="box")
+    with pytest.raises(ValueError, match="valid controllers"):
+        Trial(controller="pid")
+    with pytest.raises(ValueError, match=r"\.rrd"):
+        Trial(record=Path("x.txt"))

@@ -3,9 +3,11 @@
 Entity paths mirror the viser scene (``/mj``, ``/track``, ``/arrows``) and scalar entities end
 in the paper's symbols, so a user finds a signal by its notation:
 
-* ``/aci/alpha`` (eq. 5), ``/aci/f_h`` (``F_H``: series x, y, z, norm) [N],
-  ``/aci/v_h/{x,y,z}``, ``/aci/v_adm/{x,y,z}``, ``/aci/v_d/{x,y,z}`` [m/s] (one entity per axis,
-  so the per-axis plots overlay the three velocities), ``/aci/x_d`` (x, y, z) [m];
+* ``/aci/alpha`` (eq. 5), ``/aci/f_h`` (``F_H``: series x, y, z, norm) [N], ``/aci/v_h``,
+  ``/aci/v_adm``, ``/aci/v_d`` (series x, y, z) [m/s], ``/aci/x_d`` (x, y, z) [m]. Each vector
+  is one multi-series entity (one rerun chunk per send, the dominating cost); the per-axis
+  plots of the blueprint overlay one series of each velocity (``SeriesLines.visible_series``
+  overrides);
 * ``/robot/x_ee`` (x, y, z) [m], ``/robot/base`` (pose x [m], y [m], yaw [rad] and the
   commanded planar speed [m/s]), ``/robot/qdot`` (the 9 commanded joint velocities after
   safety, by joint name) [m/s, rad/s], ``/robot/status`` (QP ok 0/1; safety 0 ok, 1 clamped,
@@ -28,7 +30,11 @@ Timelines: ``sim_time`` (duration: simulated time since the session started,
 
 from __future__ import annotations
 
+from typing import Any
+
 import rerun.blueprint as rrb
+from rerun.archetypes import SeriesLines
+from rerun.encodings import EntityPathLike
 
 __all__ = [
     "ALPHA",
@@ -49,6 +55,7 @@ __all__ = [
     "TRACK",
     "VELOCITIES",
     "VELOCITY_ARROWS",
+    "VELOCITY_RGB",
     "X_D",
     "X_D_POINT",
     "X_EE",
@@ -83,14 +90,34 @@ VELOCITY_ARROWS = "/arrows/velocities"
 TRACK = "/track"
 
 
-def velocity_entity(name: str, axis: str) -> str:
-    """Entity of one axis of a velocity, e.g. ``/aci/v_h/x``."""
-    if name not in VELOCITIES or axis not in AXES:
-        raise ValueError(
-            f"unknown velocity {name!r}/{axis!r}; valid: {', '.join(VELOCITIES)} x "
-            f"{', '.join(AXES)}"
-        )
-    return f"/aci/{name}/{axis}"
+VELOCITY_RGB = {"v_h": (30, 160, 60), "v_adm": (160, 90, 230), "v_d": (235, 190, 40)}
+"""Colours of the velocities, in the per-axis plots and the 3D arrows alike."""
+
+
+def velocity_entity(name: str) -> str:
+    """Entity of a velocity (series x, y, z), e.g. ``/aci/v_h``."""
+    if name not in VELOCITIES:
+        raise ValueError(f"unknown velocity {name!r}; valid: {', '.join(VELOCITIES)}")
+    return f"/aci/{name}"
+
+
+def _axis_plot(axis: str, time_ranges: list[rrb.VisibleTimeRange]) -> rrb.TimeSeriesView:
+    """``v_h``, ``v_adm`` and ``v_d`` along one axis: one series of each entity shown."""
+    k = AXES.index(axis)
+    visible = [i == k for i in range(len(AXES))]
+    overrides: dict[EntityPathLike, Any] = {
+        velocity_entity(v): SeriesLines(
+            names=[v] * len(AXES), colors=[VELOCITY_RGB[v]] * len(AXES), visible_series=visible
+        ).visualizer()
+        for v in VELOCITIES
+    }
+    return rrb.TimeSeriesView(
+        name=f"v {axis} [m/s]",
+        origin="/aci",
+        contents=[velocity_entity(v) for v in VELOCITIES],
+        overrides=overrides,
+        time_ranges=time_ranges,
+    )
 
 
 def _window(seconds: float) -> list[rrb.VisibleTimeRange]:
@@ -123,15 +150,7 @@ def default_blueprint(window_s: float = 20.0) -> rrb.Blueprint:
     if not window_s > 0:
         raise ValueError(f"window_s must be > 0 s, got {window_s}")
     win = _window(window_s)
-    velocity_plots = [
-        rrb.TimeSeriesView(
-            name=f"v {axis} [m/s]",
-            origin="/aci",
-            contents=[velocity_entity(v, axis) for v in VELOCITIES],
-            time_ranges=win,
-        )
-        for axis in AXES
-    ]
+    velocity_plots = [_axis_plot(axis, win) for axis in AXES]
     details = rrb.Tabs(
         rrb.TimeSeriesView(name="x_d vs EE [m]", origin="/", contents=[X_D, X_EE], time_ranges=win),
         rrb.TimeSeriesView(name="base", origin=BASE, time_ranges=win),

@@ -8,7 +8,7 @@
 * headless, from the stepping loop (:meth:`Telemetry.on_step`, for trials, tests and
   :func:`measure_overhead`), on simulated time:
 
-a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.1 s) and
+a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.2 s) and
 a recording every ``file_period_s`` (1 s). Each send turns the rows and frames waiting for
 that output into one Arrow record batch (one column per entity and component) and then into
 rerun chunks, one per entity. Rerun's cost is per chunk (~0.1 ms here, and ~1.5 kB of schema in
@@ -137,7 +137,7 @@ class TelemetryParams:
     recordings_dir: str = "recordings"
     scalar_rate_hz: float = 100.0
     pose_rate_hz: float = 30.0
-    live_period_s: float = 0.1
+    live_period_s: float = 0.2
     file_period_s: float = 1.0
     application_id: str = "cocarry"
     min_free_mb: float = 64.0
@@ -195,7 +195,8 @@ class _Output:
     period_s: float
     due_s: float = -math.inf
     rows: list[np.ndarray] = dataclasses.field(default_factory=list)
-    frames: list[_Frame] = dataclasses.field(default_factory=list)
+    frames: list[Snapshot] = dataclasses.field(default_factory=list)
+    """Snapshots of the 3D frames to send (forward kinematics runs at send time)."""
     events: list[tuple[int, str, str]] = dataclasses.field(default_factory=list)
 
 
@@ -307,23 +308,29 @@ def _descriptor(component: str) -> tuple[dict[bytes, bytes], pa.DataType]:
     return _DESCRIPTORS[component]
 
 
-_FIELDS: dict[tuple[str, str, pa.DataType], pa.Field] = {}
+_FIELDS: dict[tuple[str, str, bool], pa.Field] = {}
+_SCHEMAS: dict[tuple[int, ...], pa.Schema] = {}
+_INDEX_FIELDS = (
+    pa.field(bp.STEP_TIMELINE, pa.int64()),
+    pa.field(bp.TIME_TIMELINE, pa.duration("ns")),
+)
 
 
 class _Columns:
-    """One Arrow record batch: the index columns and any number of entity/component columns."""
+    """One Arrow record batch: the index columns and any number of entity/component columns.
+
+    Every component column holds either one value per row or ``per_row`` values per row (a
+    list column). Fields and schemas are cached: a send re-creates only the arrays.
+    """
 
     def __init__(self, steps: np.ndarray, dt_ns: int) -> None:
         steps = np.asarray(steps, dtype=np.int64)
         self.n = len(steps)
-        self.fields = [
-            pa.field(bp.STEP_TIMELINE, pa.int64()),
-            pa.field(bp.TIME_TIMELINE, pa.duration("ns")),
-        ]
+        self.fields: list[pa.Field] = list(_INDEX_FIELDS)
         self.arrays: list[pa.Array] = [pa.array(steps), pa.array(steps * dt_ns, pa.duration("ns"))]
 
-    def _add(self, entity: str, component: str, array: pa.Array) -> None:
-        key = (entity, component, array.type)
+    def _add(self, entity: str, component: str, array: pa.Array, ragged: bool) -> None:
+        key = (entity, component, ragged)
         field = _FIELDS.get(key)
         if field is None:
             md = dict(_descriptor(component)[0])
@@ -332,46 +339,58 @@ class _Columns:
         self.fields.append(field)
         self.arrays.append(array)
 
+    def _offsets(self, per_row: int) -> pa.Array:
+        return pa.array(np.arange(0, self.n * per_row + 1, per_row, dtype=np.int32))
+
     def scalars(self, entity: str, values: np.ndarray) -> None:
         """``values`` Shape (n,) (one series) or (n, k) (k series)."""
-        v = np.ascontiguousarray(values, dtype=np.float64)
+        v = np.asarray(values, dtype=np.float64)
         if v.ndim == 1:
-            self._add(entity, "Scalars:scalars", pa.array(v))
+            self._add(entity, "Scalars:scalars", pa.array(v), False)
             return
-        k = v.shape[1]
-        offsets = pa.array(np.arange(0, self.n * k + 1, k, dtype=np.int32))
-        self._add(entity, "Scalars:scalars", pa.ListArray.from_arrays(offsets, pa.array(v.ravel())))
+        flat = pa.array(v.ravel())
+        self._add(
+            entity,
+            "Scalars:scalars",
+            pa.ListArray.from_arrays(self._offsets(v.shape[1]), flat),
+            True,
+        )
 
     def vectors(
-        self, entity: str, component: str, values: np.ndarray, lengths: Sequence[int] | None = None
+        self, entity: str, component: str, values: np.ndarray, per_row: int | None = None
     ) -> None:
-        """Fixed-size float32 vectors (3 or 4): one per row, or ``lengths[i]`` in row i."""
+        """Fixed-size float32 vectors (3 or 4), Shape (n * per_row, size): one or ``per_row``."""
         _, list_type = _descriptor(component)
-        inner_type = list_type.value_type
-        v = np.ascontiguousarray(values, dtype=np.float32)
-        inner = pa.FixedSizeListArray.from_arrays(pa.array(v.ravel()), type=inner_type)
-        if lengths is None:
-            self._add(entity, component, inner)
-            return
-        offsets = pa.array(np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32))
-        self._add(entity, component, pa.ListArray.from_arrays(offsets, inner, type=list_type))
+        flat = pa.array(np.asarray(values, dtype=np.float32).ravel())
+        inner = pa.FixedSizeListArray.from_arrays(flat, type=list_type.value_type)
+        if per_row is None:
+            self._add(entity, component, inner, False)
+        else:
+            array = pa.ListArray.from_arrays(self._offsets(per_row), inner, type=list_type)
+            self._add(entity, component, array, True)
 
     def flat(
-        self, entity: str, component: str, values: np.ndarray, lengths: Sequence[int] | None = None
+        self, entity: str, component: str, values: np.ndarray, per_row: int | None = None
     ) -> None:
-        """Scalar components (float32 lengths/radii, uint32 colours): one per row or ragged."""
+        """Scalar components (float32 lengths/radii, uint32 colours): one or ``per_row``."""
         _, list_type = _descriptor(component)
         inner = pa.array(np.asarray(values), type=list_type.value_type)
-        if lengths is None:
-            self._add(entity, component, inner)
-            return
-        offsets = pa.array(np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32))
-        self._add(entity, component, pa.ListArray.from_arrays(offsets, inner, type=list_type))
+        if per_row is None:
+            self._add(entity, component, inner, False)
+        else:
+            array = pa.ListArray.from_arrays(self._offsets(per_row), inner, type=list_type)
+            self._add(entity, component, array, True)
 
     def chunks(self) -> list[Chunk]:
         if self.n == 0 or len(self.arrays) <= 2:
             return []
-        batch = pa.RecordBatch.from_arrays(self.arrays, schema=pa.schema(self.fields))
+        key = tuple(id(f) for f in self.fields)
+        schema = _SCHEMAS.get(key)
+        if schema is None:
+            if len(_SCHEMAS) > 64:
+                _SCHEMAS.clear()
+            schema = _SCHEMAS[key] = pa.schema(self.fields)
+        batch = pa.RecordBatch.from_arrays(self.arrays, schema=schema)
         return Chunk.from_record_batch(batch, index=_INDEX)
 
 
@@ -387,9 +406,14 @@ _RED, _GREEN, _BLUE, _WHITE = (
     _rgba_u32((70, 130, 240)),
     _rgba_u32((225, 225, 225)),
 )
-_VEL_RGB = {"v_h": (30, 160, 60), "v_adm": (160, 90, 230), "v_d": (235, 190, 40)}
+_VEL_RGB = bp.VELOCITY_RGB
 """Colours of the velocities, in the plots and the 3D arrows alike."""
 _FORCE_RGB = (220, 30, 30)
+
+
+def _shade(rgb: tuple[int, int, int], f: float) -> tuple[int, int, int]:
+    r, g, b = (round(c * f) for c in rgb)
+    return (r, g, b)
 
 
 def _scalar_layout() -> list[tuple[str, list[int], list[str], list[int] | None]]:
@@ -406,10 +430,14 @@ def _scalar_layout() -> list[tuple[str, list[int], list[str], list[int] | None]]
         ),
     ]
     for v in bp.VELOCITIES:
-        for axis in bp.AXES:
-            out.append(
-                (bp.velocity_entity(v, axis), [_C[f"{v}_{axis}"]], [v], [_rgba_u32(_VEL_RGB[v])])
+        out.append(
+            (
+                bp.velocity_entity(v),
+                [_C[f"{v}_{axis}"] for axis in bp.AXES],
+                [f"{v} {axis}" for axis in bp.AXES],
+                [_rgba_u32(_shade(_VEL_RGB[v], f)) for f in (1.0, 0.75, 0.5)],
             )
+        )
     dark3 = [_rgba_u32((150, 40, 40)), _rgba_u32((40, 120, 60)), _rgba_u32((40, 80, 160))]
     out += [
         (bp.X_D, [_C[f"x_d_{a}"] for a in xyz], [f"x_d {a}" for a in xyz], rgb3),
@@ -457,24 +485,6 @@ class _ShapeGroup:
     """Capsules: half-length [m] (rerun's capsule starts at its origin, MuJoCo's is centred)."""
     static: Any
     """The archetype with the sizes and colours (logged once, static)."""
-
-
-@dataclasses.dataclass
-class _Frame:
-    """One 3D frame (from a snapshot)."""
-
-    step: int
-    shape_pos: list[np.ndarray]  # per shape group: (n, 3)
-    shape_quat: list[np.ndarray]  # per shape group: (n, 4) xyzw
-    obj_pos: np.ndarray  # (ns, 3) capsule start points
-    obj_quat: np.ndarray  # (ns, 4) xyzw
-    obj_length: np.ndarray  # (ns,)
-    obj_radius: np.ndarray  # (ns,)
-    obj_rgba: int
-    x_d: np.ndarray  # (3,)
-    f_h: tuple[np.ndarray, np.ndarray]  # origin, vector
-    velocities: tuple[np.ndarray, np.ndarray]  # origins (3, 3), vectors (3, 3): v_h, v_adm, v_d
-    rtf: float
 
 
 class _Kinematics:
@@ -551,42 +561,53 @@ class _Kinematics:
             static = rra.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], colors=colours)
         return _ShapeGroup(entity, kind, geoms, half_len, static)
 
-    def frame(self, snap: Snapshot) -> _Frame:
+    def frame_columns(self, snaps: Sequence[Snapshot], cols: _Columns) -> None:
+        """Forward kinematics of every snapshot, all 3D entities as columns (K = len(snaps))."""
         d, m = self.data, self.model
-        d.qpos[:] = snap.qpos
-        if m.nmocap:
-            d.mocap_pos[:] = np.asarray(snap.mocap_pos, dtype=float).reshape(m.nmocap, 3)
-        mujoco.mj_kinematics(m, d)
-        ids = self._all
-        # World quaternion of each geom (body (x) geom), as xyzw; capsules start at one end.
-        quat = np.einsum("nij,nj->ni", self._geom_rmul, d.xquat[self._all_body])
-        quat = quat[:, [1, 2, 3, 0]].astype(np.float32)
-        pos = d.geom_xpos[ids] - d.geom_xmat[ids][:, [2, 5, 8]] * self._half_all[:, None]
-        pos = pos.astype(np.float32)
-        k = len(self.obj_geoms)
-        shape_pos, shape_quat = [], []
+        K, ids = len(snaps), self._all
+        n_all, n_obj = len(ids), len(self.obj_geoms)
+        body_quat = np.empty((K, n_all, 4))
+        pos = np.empty((K, n_all, 3))
+        z_axes = np.empty((K, n_all, 3))
+        for k, snap in enumerate(snaps):
+            d.qpos[:] = snap.qpos
+            if m.nmocap:
+                d.mocap_pos[:] = np.asarray(snap.mocap_pos, dtype=float).reshape(m.nmocap, 3)
+            mujoco.mj_kinematics(m, d)
+            body_quat[k] = d.xquat[self._all_body]
+            pos[k] = d.geom_xpos[ids]
+            z_axes[k] = d.geom_xmat[ids][:, [2, 5, 8]]
+        # World quaternion of each geom (body (x) geom) as xyzw; capsules start at one end.
+        quat = np.einsum("nij,knj->kni", self._geom_rmul, body_quat)[..., [1, 2, 3, 0]]
+        pos -= z_axes * self._half_all[None, :, None]
+        quat32, pos32 = quat.astype(np.float32), pos.astype(np.float32)
+        k0 = n_obj
         for group in self.groups:
             n = len(group.geoms)
-            shape_pos.append(pos[k : k + n])
-            shape_quat.append(quat[k : k + n])
-            k += n
-        ee = np.asarray(snap.p_world_ee, dtype=float)
-        vectors = _arrows(np.stack([snap.f_h, snap.v_h, snap.v_adm, snap.v_d]), _ARROW_SCALES)
-        n_obj = len(self.obj_geoms)
-        return _Frame(
-            step=int(snap.step),
-            shape_pos=shape_pos,
-            shape_quat=shape_quat,
-            obj_pos=pos[:n_obj],
-            obj_quat=quat[:n_obj],
-            obj_length=(2.0 * self.obj_half).astype(np.float32),
-            obj_radius=self.obj_radius,
-            obj_rgba=_alpha_rgba(snap.alpha),
-            x_d=np.asarray(snap.p_world_d, dtype=np.float32),
-            f_h=(ee, vectors[0]),
-            velocities=(np.stack([snap.p_world_hand, ee, ee]), vectors[1:]),
-            rtf=float(snap.rtf),
-        )
+            pos_c, rot_c = _SHAPES[group.kind][1:]
+            cols.vectors(group.entity, pos_c, pos32[:, k0 : k0 + n].reshape(-1, 3), n)
+            cols.vectors(group.entity, rot_c, quat32[:, k0 : k0 + n].reshape(-1, 4), n)
+            k0 += n
+        if n_obj:
+            obj = bp.OBJECT
+            cols.vectors(obj, "Capsules3D:translations", pos32[:, :n_obj].reshape(-1, 3), n_obj)
+            cols.vectors(obj, "Capsules3D:quaternions", quat32[:, :n_obj].reshape(-1, 4), n_obj)
+            cols.flat(obj, "Capsules3D:lengths", np.tile(2.0 * self.obj_half, K), n_obj)
+            cols.flat(obj, "Capsules3D:radii", np.tile(self.obj_radius, K), n_obj)
+            rgba = np.array([_alpha_rgba(s.alpha) for s in snaps], dtype=np.uint32)
+            cols.flat(obj, "Capsules3D:colors", rgba)
+        ee = np.array([s.p_world_ee for s in snaps], dtype=float)
+        vecs = np.array([(s.f_h, s.v_h, s.v_adm, s.v_d) for s in snaps], dtype=float)
+        vecs = _arrows(vecs.reshape(-1, 3), np.tile(_ARROW_SCALES, K)).reshape(K, 4, 3)
+        cols.vectors(bp.F_H_ARROW, "Arrows3D:origins", ee)
+        cols.vectors(bp.F_H_ARROW, "Arrows3D:vectors", vecs[:, 0])
+        hand = np.array([s.p_world_hand for s in snaps], dtype=float)
+        origins = np.stack([hand, ee, ee], axis=1).reshape(-1, 3)
+        cols.vectors(bp.VELOCITY_ARROWS, "Arrows3D:origins", origins, 3)
+        cols.vectors(bp.VELOCITY_ARROWS, "Arrows3D:vectors", vecs[:, 1:].reshape(-1, 3), 3)
+        x_d = np.array([s.p_world_d for s in snaps], dtype=float)
+        cols.vectors(bp.X_D_POINT, "Points3D:positions", x_d)
+        cols.scalars(bp.RTF, np.array([s.rtf for s in snaps], dtype=float))
 
 
 _ARROW_SCALES = np.array([_FORCE_SCALE_M_N, _VEL_SCALE_M_MS, _VEL_SCALE_M_MS, _VEL_SCALE_M_MS])
@@ -1030,8 +1051,13 @@ class Telemetry:
                 out.rec.disconnect()
         return path
 
-    def _fail_file(self, why: str) -> None:
-        path = self._file_path
+    def _fail_file(self, why: str, flush: bool = False) -> None:
+        """Stop the recording after a failure (``flush``: what is pending is written first)."""
+        path, out = self._file_path, self._file
+        if flush and out is not None:
+            self._collect()
+            out.events.append((self._snap.step, f"recording stopped: {why}", "ERROR"))
+            self._flush_output(out)
         self._close_file()
         self._error(f"recording stopped ({why}); the file so far is kept: {path}")
 
@@ -1093,14 +1119,15 @@ class Telemetry:
             self._snap = snap
             self._scan_snapshot(snap)
             outputs = self._outputs()
-            if snap.step != self._last_frame_step and outputs:
-                kin = self._kinematics(snap)
-                if kin is not None:
-                    frame = kin.frame(snap)
-                    for out in self._outputs():
-                        out.frames.append(frame)
-                    self._last_frame_step = snap.step
-                    self.stats.frames += 1
+            if (
+                snap.step != self._last_frame_step
+                and outputs
+                and self._kinematics(snap) is not None
+            ):
+                for out in self._outputs():
+                    out.frames.append(snap)
+                self._last_frame_step = snap.step
+                self.stats.frames += 1
         self.stats.cpu_s += time.thread_time() - t0
 
     def _collect(self) -> None:
@@ -1134,7 +1161,7 @@ class Telemetry:
                 try:
                     self._check_space(self._file_path.parent if self._file_path else Path("."))
                 except TelemetryError as error:
-                    self._fail_file(str(error))
+                    self._fail_file(str(error), flush=True)
             sent = 0
             for out in self._outputs():
                 if now_s is not None:
@@ -1203,42 +1230,12 @@ class Telemetry:
             cols.scalars(entity, ext[:, idx[0]] if len(idx) == 1 else ext[:, idx])
         return cols.chunks()
 
-    def _frame_chunks(self, frames: list[_Frame]) -> list[Chunk]:
+    def _frame_chunks(self, frames: list[Snapshot]) -> list[Chunk]:
         kin = self._kin
         if kin is None:
             return []
-        steps = np.array([f.step for f in frames], dtype=np.int64)
-        cols = _Columns(steps, self._dt_ns)
-        for i, group in enumerate(kin.groups):
-            n = [len(group.geoms)] * len(frames)
-            pos_c, rot_c = _SHAPES[group.kind][1:]
-            cols.vectors(group.entity, pos_c, np.concatenate([f.shape_pos[i] for f in frames]), n)
-            cols.vectors(group.entity, rot_c, np.concatenate([f.shape_quat[i] for f in frames]), n)
-        counts = [len(f.obj_pos) for f in frames]
-        if sum(counts):
-            obj = bp.OBJECT
-            cols.vectors(
-                obj, "Capsules3D:translations", np.concatenate([f.obj_pos for f in frames]), counts
-            )
-            cols.vectors(
-                obj, "Capsules3D:quaternions", np.concatenate([f.obj_quat for f in frames]), counts
-            )
-            cols.flat(
-                obj, "Capsules3D:lengths", np.concatenate([f.obj_length for f in frames]), counts
-            )
-            cols.flat(
-                obj, "Capsules3D:radii", np.concatenate([f.obj_radius for f in frames]), counts
-            )
-            cols.flat(obj, "Capsules3D:colors", np.array([f.obj_rgba for f in frames], np.uint32))
-        cols.vectors(bp.F_H_ARROW, "Arrows3D:origins", np.stack([f.f_h[0] for f in frames]))
-        cols.vectors(bp.F_H_ARROW, "Arrows3D:vectors", np.stack([f.f_h[1] for f in frames]))
-        three = [3] * len(frames)
-        origins = np.concatenate([f.velocities[0] for f in frames])
-        cols.vectors(bp.VELOCITY_ARROWS, "Arrows3D:origins", origins, three)
-        vectors = np.concatenate([f.velocities[1] for f in frames])
-        cols.vectors(bp.VELOCITY_ARROWS, "Arrows3D:vectors", vectors, three)
-        cols.vectors(bp.X_D_POINT, "Points3D:positions", np.stack([f.x_d for f in frames]))
-        cols.scalars(bp.RTF, np.array([f.rtf for f in frames]))
+        cols = _Columns(np.array([f.step for f in frames], dtype=np.int64), self._dt_ns)
+        kin.frame_columns(frames, cols)
         return cols.chunks()
 
     # ------------------------------------------------------------------ drivers
@@ -1281,8 +1278,12 @@ class Telemetry:
             thread.join(timeout_s)
         self._thread = None
 
-    def close(self) -> Path | None:
+    def close(self, read_session: bool = True) -> Path | None:
         """Stop the thread, send what is pending, close the recording and the live output.
+
+        Args:
+            read_session: Take the last snapshot and step-log rows first. A signal handler
+                passes False: the interrupted main thread may hold the session's locks.
 
         Idempotent; returns the path of the recording that was closed, if any.
         """
@@ -1293,12 +1294,17 @@ class Telemetry:
             self._closed = True
             path = None
             try:
-                self.capture()
-                self.flush()
+                if read_session:
+                    self.capture()
+                    self._collect()
+                for out in self._outputs():
+                    self._flush_output(out)
             except Exception:
                 _LOG.exception("telemetry: final send failed")
             if self._file is not None:
-                path = self.stop_recording()
+                self._event_locked("recording stopped")
+                self._flush_output(self._file)
+                path = self._close_file()
             self._stop_live()
             return path
 
@@ -1315,26 +1321,29 @@ def install_signal_flush(
 ) -> None:
     """Close ``telemetry`` (files flushed, footers written) on Ctrl-C/SIGTERM and at exit.
 
-    Call from the main thread of the app (signal handlers can only be set there). After
-    closing, the previous handler runs: Ctrl-C still raises ``KeyboardInterrupt``; a default
-    SIGTERM still terminates the process with that signal.
+    Call from the main thread of the app (signal handlers can only be set there). The handler
+    closes the outputs without touching the session (the interrupted main thread may be in
+    the middle of a step, holding its locks: rows of the last ``1 / pose_rate_hz`` are not
+    sent), then runs the previous handler: Ctrl-C still raises ``KeyboardInterrupt``; a
+    default SIGTERM still terminates the process with that signal. At a normal exit the
+    telemetry is closed with a last read of the session.
     """
     ref = weakref.ref(telemetry)
 
-    def _close() -> None:
+    def _close(read_session: bool) -> None:
         tel = ref()
         if tel is not None:
             try:
-                tel.close()
+                tel.close(read_session=read_session)
             except Exception:
-                _LOG.exception("telemetry: close on exit failed")
+                _LOG.exception("telemetry: close failed")
 
-    atexit.register(_close)
+    atexit.register(_close, True)
     for signum in signals:
         previous = signal.getsignal(signum)
 
         def handler(num: int, frame: Any, previous: Any = previous) -> None:
-            _close()
+            _close(False)
             if callable(previous):
                 previous(num, frame)
             elif previous == signal.SIG_IGN:

@@ -89,6 +89,10 @@ class SessionParams:
         human: Human arm impedance.
         mocap: MoCap measurement of the human hand.
         workspace: Allowed region for the hand target.
+        divergence_speed: Bound on every joint speed ``|qvel|`` [m/s, rad/s] above which the
+            physics counts as diverged (reset). Wild drags reach ≈ 31 rad/s on the rope's
+            hinges and ≈ 5 m/s elsewhere; a huge force (1e6 N on the hand) gives ≈ 2000 m/s
+            in one step, long before MuJoCo's own bad-acceleration warning.
     """
 
     object: Annotated[str, tyro.conf.arg(prefix_name=False, metavar="{rigid,partial,rope}")] = (
@@ -106,6 +110,7 @@ class SessionParams:
     human: HumanArmParams = dataclasses.field(default_factory=HumanArmParams)
     mocap: MocapParams = dataclasses.field(default_factory=MocapParams)
     workspace: WorkspaceBox = dataclasses.field(default_factory=WorkspaceBox)
+    divergence_speed: float = 200.0
 
     def __post_init__(self) -> None:
         if self.object not in PRESET_NAMES:
@@ -121,6 +126,10 @@ class SessionParams:
             raise ValueError(f"control_dt_s must be in [0.0005, 0.02] s, got {self.control_dt_s}")
         if not (self.settle_s >= 0 and self.tare_average_s > 0 and self.retare_settle_s >= 0):
             raise ValueError("settle_s, retare_settle_s must be >= 0 and tare_average_s > 0")
+        if not (math.isfinite(self.divergence_speed) and self.divergence_speed > 0):
+            raise ValueError(
+                f"divergence_speed must be in (0, inf) [m/s, rad/s], got {self.divergence_speed}"
+            )
 
 
 class Session:
@@ -148,13 +157,7 @@ class Session:
         self.control_dt_s = p.control_dt_s
         self.robot_model = load_robot_model()
         self._q_def = self.world.robot_qpos_home
-        self.wbc = WholeBodyController(self.robot_model, self._q_def, p.whole_body)
-        self.safety = SafetyMonitor(p.safety)
-        self.mocap = MocapSensor(p.mocap)
-        self.controller: CollaborativeController = make_controller(
-            p.controller, p.controllers, p.control_dt_s
-        )
-        self.wrench = WrenchPipeline(p.wrench, p.control_dt_s)
+        self._build_control()
         self.log = StepLog()
         self._queue: queue.SimpleQueue[cmd.Command] = queue.SimpleQueue()
         self._lock = threading.Lock()
@@ -163,6 +166,9 @@ class Session:
         self.model_version = 0
         self.step_count = 0
         self.resets = 0
+        self.auto_resets = 0
+        """Resets the session did by itself (divergence, a failed step); also in :attr:`resets`."""
+        self._last_auto_reset_step = -(10**9)
         self._paused = False
         self._rtf = 0.0
         self._rate_hz = 0.0
@@ -173,6 +179,27 @@ class Session:
         self.reset(count=False)
 
     # ------------------------------------------------------------------ set-up
+    def _build_control(self) -> None:
+        """The control laws with the start parameters (constructor, :meth:`_restore_start`)."""
+        p = self.params
+        self.wbc = WholeBodyController(self.robot_model, self._q_def, p.whole_body)
+        self.safety = SafetyMonitor(p.safety)
+        self.mocap = MocapSensor(p.mocap)
+        self.controller: CollaborativeController = make_controller(
+            p.controller, p.controllers, p.control_dt_s
+        )
+        self.wrench = WrenchPipeline(p.wrench, p.control_dt_s)
+
+    def _restore_start(self) -> None:
+        """Rebuild the world and the control laws from :attr:`params` (the last resort when a
+        reset alone does not help: a fault that persists in the model or a setting)."""
+        p = self.params
+        self.world = World(p.object, human=p.human)
+        self._bind_world()
+        self.model_version += 1
+        self._build_control()
+        self._paused = False
+
     def _bind_world(self) -> None:
         """(Re)read ids and servo gains after the world's model was (re)built."""
         w = self.world
@@ -192,9 +219,42 @@ class Session:
         self._warn0 = self._warning_counts()
 
     def reset(self, count: bool = True) -> None:
-        """Home state, object re-grasped, settled and tared; controllers restarted."""
+        """Home state, object re-grasped, settled and tared; controllers restarted.
+
+        Should the world diverge while settling (the fault is in the model, e.g. an absurd
+        stiffness), it is rebuilt from the start parameters and settled again.
+
+        Raises:
+            RuntimeError: Even the rebuilt world diverges (nothing left to try).
+        """
+        self._reset_once()
+        if not self._physics_ok():
+            self.notice(
+                "the world diverged while settling: rebuilt with the start settings "
+                f"(object {self.params.object}, controller {self.params.controller})"
+            )
+            self._restore_start()
+            self._reset_once()
+            if not self._physics_ok():
+                raise RuntimeError("the world diverges even when rebuilt from the start settings")
+        self._warn0 = self._warning_counts()
+        if count:
+            self.resets += 1
+
+    def _physics_ok(self) -> bool:
+        """Finite, within the speed bound and no new MuJoCo warning since ``_warn0``."""
+        d = self.data
+        vmax = float(np.abs(d.qvel).max()) if d.qvel.size else 0.0
+        return (
+            math.isfinite(d.qpos.sum())
+            and vmax <= self.params.divergence_speed
+            and not any(n > n0 for n, n0 in zip(self._warning_counts(), self._warn0, strict=True))
+        )
+
+    def _reset_once(self) -> None:
         w = self.world
         w.reset()
+        self._warn0 = self._warning_counts()
         self._q_des = self.data.qpos[self._arm_qadr].copy()
         self._settle_and_tare(self.params.settle_s)
         self.data.time = 0.0
@@ -203,9 +263,6 @@ class Session:
         # The reset tared the sensor itself: a runtime tare still pending (e.g. from an object
         # switch just before) would otherwise hold the robot until its old deadline.
         self._cancel_retare()
-        self._warn0 = self._warning_counts()
-        if count:
-            self.resets += 1
 
     def _hold_robot(self) -> None:
         """Zero base velocity; arm servos hold ``q_des``."""
@@ -366,9 +423,34 @@ class Session:
         self._rtf, self._rate_hz = rtf, control_rate_hz
 
     def recover(self, error: BaseException) -> None:
-        """After an exception in :meth:`step`: reset to a safe state and say why."""
-        self.notice(f"control step failed ({type(error).__name__}: {error}); reset to home")
-        self.reset()
+        """After an exception in :meth:`step`: reset to a safe state and say why (any thread).
+
+        A reset that fails too, or a second failure within 1 s after an automatic reset,
+        rebuilds the world and the control laws from the start parameters.
+        """
+        with self._lock:
+            self._auto_reset(f"control step failed ({type(error).__name__}: {error})")
+
+    def _auto_reset(self, why: str) -> None:
+        """Reset after a fault, counted in :attr:`auto_resets`; escalates when it repeats."""
+        self.auto_resets += 1
+        repeated = self.step_count - self._last_auto_reset_step <= round(1.0 / self.control_dt_s)
+        self._last_auto_reset_step = self.step_count
+        if repeated:
+            self.notice(f"{why}; again within 1 s of a reset: back to the start settings")
+            self._restore_start()
+        else:
+            self.notice(f"{why}; reset to home")
+        try:
+            self.reset()
+        except Exception as error:
+            if repeated:
+                raise
+            self.notice(
+                f"reset failed ({type(error).__name__}: {error}): back to the start settings"
+            )
+            self._restore_start()
+            self.reset()
 
     def step(self) -> None:
         """Advance one control period (see the module docstring)."""
@@ -438,14 +520,19 @@ class Session:
     def _check_divergence(self) -> None:
         d = self.data
         warn = self._warning_counts()
-        # A sum is finite iff every element is (barring overflow near 1e308, diverged anyway).
-        bad = not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum()))
+        # A sum is finite iff every element is (barring overflow near 1e308, diverged anyway);
+        # the max speed is NaN when any speed is, which fails the comparison too.
+        vmax = float(np.abs(d.qvel).max())
+        finite = math.isfinite(d.qpos.sum())
+        bad = not (finite and vmax <= self.params.divergence_speed)
         if bad or any(n > n0 for n, n0 in zip(warn, self._warn0, strict=True)):
             new = np.array(warn) - np.array(self._warn0)
             names = [mujoco.mjtWarning(i).name for i in np.flatnonzero(new > 0)]
-            why = ", ".join(names) if names else "non-finite state"
-            self.notice(f"physics diverged ({why}); reset to home")
-            self.reset()
+            if not (finite and math.isfinite(vmax)):
+                names.append("non-finite state")
+            elif vmax > self.params.divergence_speed:
+                names.append(f"joint speed {vmax:.3g} > {self.params.divergence_speed:g}")
+            self._auto_reset(f"physics diverged ({', '.join(names)})")
 
     def _record(self) -> None:
         d, ids = self.data, self.ids
@@ -515,6 +602,7 @@ class Session:
             rtf=self._rtf,
             control_rate_hz=self._rate_hz,
             resets=self.resets,
+            auto_resets=self.auto_resets,
             notices=tuple(self._notices),
             notice_count=self.notice_count,
         )

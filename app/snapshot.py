@@ -71,6 +71,8 @@ class Snapshot:
     """Measured control steps per wall second, 0 headless."""
     resets: int
     """Automatic and manual resets so far."""
+    auto_resets: int = 0
+    """Of :attr:`resets`, those the session did by itself (divergence, a failed step)."""
     notices: tuple[str, ...] = ()
     """The most recent messages for the user (bad input, switches, faults), oldest first."""
     notice_count: int = 0

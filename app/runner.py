@@ -54,6 +54,11 @@ class SessionRunner:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.errors = 0
+        """Control steps that raised (each one was followed by ``session.recover``)."""
+        self.consecutive_errors = 0
+        """Failed steps since the last one that succeeded."""
+        self.last_error = ""
+        """``Type: message`` of the last exception in a step ('' before the first)."""
         self.deadline_misses = 0
         """Control periods that started later than one period behind schedule."""
 
@@ -129,11 +134,20 @@ class SessionRunner:
     def _safe_step(self) -> None:
         try:
             self.session.step()
+            self.consecutive_errors = 0
         except Exception as error:  # supervised: report, recover, go on
             self.errors += 1
+            self.consecutive_errors += 1
+            self.last_error = f"{type(error).__name__}: {error}"
             _LOG.exception("control step failed; resetting the session")
+            backoff_s = 0.0
             try:
                 self.session.recover(error)
             except Exception:
                 _LOG.exception("recovery failed")
-                time.sleep(0.1)
+                backoff_s = 0.1
+            if self.consecutive_errors > 2:
+                # A fault that survives the resets: retry, but do not spin re-raising it.
+                backoff_s = max(backoff_s, min(1.0, 0.05 * 2 ** (self.consecutive_errors - 3)))
+            if backoff_s:
+                time.sleep(backoff_s)

@@ -43,10 +43,16 @@ subject's stiffness, set with ``SetHumanArm``), so every force comes from physic
 
    where ``r_hm_ref`` is its own marker when the alignment began (so ``e`` is the robot's
    error against where the human *meant* to be, not against the hand it is displacing on
-   purpose). It stops when ``|e|`` (perceived late) falls below ``release`` × tolerance or after
-   ``align_timeout_s`` (it gives up), and starts the next sub-movement from where its target
-   is (the deformation is taken back during that movement).
+   purpose). Once ``|e|`` (perceived late) is below ``release`` × tolerance it takes the
+   deformation back (a minimum-jerk return of the target onto the track: the hand must stay
+   in the band) and judges again; the robot is not pulled back by that, the force keeps its
+   sign while the deformation relaxes. After ``align_timeout_s`` of realigning at one corner
+   it gives up and goes on from where its hand is.
 3. After the last sub-movement has been judged (and aligned) the task is complete (``t_e``).
+
+:class:`PathPlayer` connects a :class:`VirtualHuman` to a session (pre-roll with the
+subject's arm and a re-tare, then the task); :func:`run_trial` steps a fresh session with it,
+and the demo can poll one from its own thread ("Play the paper's path").
 
 It never knows which controller runs or which object it carries: identical subjects,
 behaviour parameters and seeds are used for every controller and object, and what differs
@@ -130,6 +136,7 @@ __all__ = [
     "HumanBehaviour",
     "Movement",
     "PathParams",
+    "PathPlayer",
     "SubjectDistribution",
     "SubjectParams",
     "Trial",
@@ -791,6 +798,114 @@ def _metrics_of_rows(rows: np.ndarray, lab: np.ndarray, dt: float) -> dict[str, 
     )
 
 
+class PathPlayer:
+    """Plays the paper's path with a virtual human on a session (a trial, or the demo's button).
+
+    Call :meth:`poll` once before the first step and after every :meth:`Session.step` (a
+    trial), or at any rate from another thread while a runner steps the session (the demo:
+    the hand target then updates at the poll rate). Each poll reads the new step-log rows
+    (the human perceives every one of them), and submits the next hand target. Only the
+    session's public API is used: ``submit``, ``log`` and ``world.human_target`` (at start).
+
+    Phases: a pre-roll of ``preroll_s`` at the start (the subject's arm is applied with
+    ``SetHumanArm`` and the F/T sensor re-tared: the robot holds still 0.8 s), then the task
+    (:class:`VirtualHuman`), then holding the last target after :meth:`stop` or once done.
+
+    Args:
+        session: The session (its hand target at construction is the path's start).
+        subject: The subject (already jittered for the trial).
+        path: Path geometry (default :class:`PathParams`).
+        behaviour: Human behaviour (default :class:`HumanBehaviour`).
+        preroll_s: Time before the task starts [s].
+        set_arm: Apply the subject's arm impedance and re-tare (True for trials).
+        keep_rows: Keep every row read (for the trial's metrics and files).
+    """
+
+    def __init__(
+        self,
+        session: Session,
+        subject: SubjectParams,
+        path: PathParams | None = None,
+        behaviour: HumanBehaviour | None = None,
+        preroll_s: float = 1.0,
+        set_arm: bool = True,
+        keep_rows: bool = True,
+    ) -> None:
+        self.session = session
+        self.subject = subject
+        self.start_m = session.world.human_target.copy()
+        z_plane = float(self.start_m[2]) + subject.plane_offset_m
+        self.path = PathParams() if path is None else path
+        self.movements = paper_path(self.start_m, self.path, plane_height_m=z_plane)
+        self.human = VirtualHuman(self.movements, subject, behaviour, session.control_dt_s)
+        self.preroll_s = float(preroll_s)
+        self.set_arm = set_arm
+        self.keep_rows = keep_rows
+        self._seq = session.log.count
+        self._blocks: list[np.ndarray] = []
+        self._label_blocks: list[np.ndarray] = []
+        self._label = 0
+        self._target = self.start_m.copy()
+        self._t_begin: float | None = None
+        self._stopped = False
+
+    def waypoints(self) -> np.ndarray:
+        """The track's corner polyline [m], Shape (7, 3) (for drawing)."""
+        return path_waypoints(self.start_m, self.path, float(self.movements[2].start[2]))
+
+    def stop(self) -> None:
+        """Stop the task where it is; the hand then holds its target."""
+        self._stopped = True
+        self._label = 0
+
+    def poll(self) -> None:
+        """Read the new rows, let the human perceive them, submit the next hand target."""
+        s = self.session
+        rows, self._seq = s.log.since(self._seq)
+        human = self.human
+        if len(rows):
+            if self.keep_rows:
+                self._blocks.append(rows)
+                self._label_blocks.append(np.full(len(rows), self._label, dtype=np.int8))
+            if human.phase != "ready":
+                for r in rows:
+                    human.observe(r[_MR], r[_MH])
+            t_next = float(rows[-1, _C["t"]])
+        elif self._t_begin is None:
+            t_next = s.latest().t_s
+        else:
+            return
+        if self._t_begin is None:
+            self._t_begin = t_next
+            if self.set_arm:
+                s.submit(SetHumanArm(self.subject.arm_stiffness_n_m, self.subject.arm_damping_ns_m))
+                s.submit(Tare())
+        if self._stopped or human.done:
+            self._label = 0
+        elif human.phase == "ready":
+            if len(rows) and t_next - self._t_begin >= self.preroll_s - 1e-9:
+                last = rows[-1]
+                human.start(t_next, last[_MR], last[_MH])
+                self._target = human.update(t_next)
+                self._label = human.interval
+        else:
+            self._target = human.update(t_next)
+            self._label = human.interval
+        s.submit(SetHandTarget.of(self._target))
+
+    def rows(self) -> np.ndarray:
+        """Every row read so far, Shape (n, len(CHANNELS))."""
+        if not self._blocks:
+            return np.zeros((0, len(CHANNELS)))
+        return np.concatenate(self._blocks)
+
+    def labels(self) -> np.ndarray:
+        """Interval label of each row read so far, Shape (n,)."""
+        if not self._label_blocks:
+            return np.zeros(0, dtype=np.int8)
+        return np.concatenate(self._label_blocks)
+
+
 def run_trial(
     object: str = "partial",
     controller: str = "aci",
@@ -842,51 +957,24 @@ def run_trial(
     session = Session(sp)
     dt = session.control_dt_s
     resets0 = session.resets
-    start = session.world.human_target.copy()
-    movements = paper_path(start, path, plane_height_m=float(start[2]) + person.plane_offset_m)
-    human = VirtualHuman(movements, person, behaviour, dt)
-
-    blocks: list[np.ndarray] = []
-    labels: list[np.ndarray] = []
-    seq = session.log.count
-
-    def advance(target: np.ndarray, label: int) -> np.ndarray:
-        nonlocal seq
-        session.submit(SetHandTarget.of(target))
+    player = PathPlayer(session, person, path, behaviour, preroll_s=preroll_s)
+    player.poll()  # submits the arm, the tare and the first target
+    for _ in range(round((preroll_s + behaviour.max_trial_s) / dt) + 1):
         session.step()
         if on_step is not None:
             on_step(session)
-        rows, seq = session.log.since(seq)
-        blocks.append(rows)
-        labels.append(np.full(len(rows), label, dtype=np.int8))
-        return rows[-1]
-
-    # Pre-roll: the subject's arm, then a re-tare (its hold on the object changed the load).
-    session.submit(SetHumanArm(person.arm_stiffness_n_m, person.arm_damping_ns_m))
-    session.submit(Tare())
-    row = None
-    for _ in range(round(preroll_s / dt)):
-        row = advance(start, 0)
-    assert row is not None
-    human.start(float(row[_C["t"]]), row[_MR], row[_MH])
-    n_max = round(behaviour.max_trial_s / dt)
-    finished = True
-    for _ in range(n_max):
-        t = session.data.time
-        target = human.update(t)
-        label = human.interval
-        row = advance(target, label)
-        human.observe(row[_MR], row[_MH])
-        if human.done:
+        player.poll()
+        if player.human.done:
             break
-    else:
-        finished = False
-    hold = session.world.human_target.copy()
+    finished = player.human.done
+    player.stop()
     for _ in range(round(postroll_s / dt)):
-        advance(hold, 0)
-
-    rows = np.concatenate(blocks) if blocks else np.zeros((0, len(CHANNELS)))
-    lab = np.concatenate(labels) if labels else np.zeros(0, dtype=np.int8)
+        session.step()
+        if on_step is not None:
+            on_step(session)
+        player.poll()
+    human = player.human
+    rows, lab = player.rows(), player.labels()
     metrics = {
         "object": object,
         "controller": controller,

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from app.commands import SetHandTarget, SetHumanArm, Tare
 from app.experiment import (
     HUMAN_COLUMNS,
     INTERVAL_KEYS,
@@ -19,6 +21,7 @@ from app.experiment import (
     TIMESERIES_COLUMNS,
     HumanBehaviour,
     PathParams,
+    PathPlayer,
     Trial,
     VirtualHuman,
     alignment_dam,
@@ -30,6 +33,7 @@ from app.experiment import (
     read_csv,
     trial_metrics,
 )
+from app.steplog import COLUMN, StepLog
 
 START = np.array([2.05, 0.0, 1.0])
 
@@ -238,3 +242,56 @@ def test_trial_rejects_bad_flags() -> None:
         Trial(controller="pid")
     with pytest.raises(ValueError, match=r"\.rrd"):
         Trial(record=Path("x.txt"))
+
+
+class _KinematicSession:
+    """The parts of :class:`app.session.Session` a :class:`PathPlayer` uses, without physics:
+    the hand sits on its target and the robot end keeps the start offset (a perfect robot)."""
+
+    control_dt_s = 0.002
+
+    def __init__(self) -> None:
+        self.log = StepLog(capacity=100_000)
+        self.commands: list[object] = []
+        self.world = SimpleNamespace(human_target=START.copy())
+        self.t = 0.0
+
+    def submit(self, command: object) -> None:
+        self.commands.append(command)
+        if isinstance(command, SetHandTarget):
+            self.world.human_target = np.array(command.p_world)
+
+    def latest(self) -> SimpleNamespace:
+        return SimpleNamespace(t_s=self.t)
+
+    def step(self) -> None:
+        self.t += self.control_dt_s
+        row, c = self.log.row, COLUMN
+        row[c["t"]] = self.t
+        row[c["marker_human_x"] : c["marker_human_z"] + 1] = self.world.human_target
+        row[c["marker_robot_x"] : c["marker_robot_z"] + 1] = self.world.human_target - [1, 0, 0]
+        self.log.commit()
+
+
+def test_path_player_polled_slowly_plays_the_whole_path() -> None:
+    """The demo polls from its own thread (here every 10th step): the pre-roll applies the
+    subject's arm and re-tares first, then the six movements run in order to the end."""
+    session = _KinematicSession()
+    subject = make_subject(4)
+    player = PathPlayer(session, subject, PathParams().scaled(0.3))  # type: ignore[arg-type]
+    player.poll()
+    assert isinstance(session.commands[0], SetHumanArm) and isinstance(session.commands[1], Tare)
+    assert session.commands[0].stiffness_n_m == subject.arm_stiffness_n_m
+    for k in range(200_000):
+        session.step()
+        if k % 10 == 9:
+            player.poll()
+        if player.human.done:
+            break
+    assert player.human.done and player.human.realignments == 0
+    lab = player.labels()
+    assert len(lab) == len(player.rows()) == session.log.count
+    task = lab[lab > 0]
+    assert list(np.unique(task)) == [1, 2, 3, 4, 5] and np.all(np.diff(task) >= 0)
+    assert np.all(lab[: round(1.0 / 0.002) - 10] == 0)  # the pre-roll
+    np.testing.assert_allclose(player.waypoints()[-1], player.waypoints()[2])

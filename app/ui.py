@@ -26,7 +26,6 @@ Scene
 from __future__ import annotations
 
 import collections
-import colorsys
 import dataclasses
 import importlib.resources
 import logging
@@ -51,6 +50,7 @@ from scenes.mocap import MocapParams
 
 __all__ = [
     "ALPHA_DEFORMABLE_RGB",
+    "ALPHA_MID_RGB",
     "ALPHA_RIGID_RGB",
     "CONTROLLER_OPTIONS",
     "OBJECT_OPTIONS",
@@ -79,6 +79,8 @@ ALPHA_RIGID_RGB = (40, 110, 230)
 """Object colour at alpha = 0 (rigid)."""
 ALPHA_DEFORMABLE_RGB = (245, 140, 20)
 """Object colour at alpha = 1 (deformable)."""
+ALPHA_MID_RGB = (150, 80, 210)
+"""Object colour at alpha = 0.5 (violet)."""
 
 _FORCE_SCALE_M_N = 0.02
 """Length of the F_H arrow per newton [m/N] (10 N -> 0.2 m), clipped at 1 m."""
@@ -102,18 +104,17 @@ class SessionLike(Protocol):
 def alpha_rgb(alpha: float) -> tuple[int, int, int]:
     """Object colour for ``alpha`` in [0, 1]: rigid-blue (0) to deformable-orange (1).
 
-    The hue turns from blue through violet and magenta to orange at full saturation, so an
-    intermediate alpha reads as a clear mix rather than as grey. Non-finite values give the
-    rigid colour; values outside [0, 1] are clipped.
+    Two linear segments through a violet midpoint (:data:`ALPHA_MID_RGB`), so an intermediate
+    alpha reads as a mix rather than as grey (a straight blue-orange blend is grey at 0.5).
+    Non-finite values give the rigid colour; values outside [0, 1] are clipped.
     """
     a = float(alpha) if math.isfinite(alpha) else 0.0
     a = min(1.0, max(0.0, a))
-    h0, s0, v0 = colorsys.rgb_to_hsv(*(c / 255 for c in ALPHA_RIGID_RGB))
-    h1, s1, v1 = colorsys.rgb_to_hsv(*(c / 255 for c in ALPHA_DEFORMABLE_RGB))
-    if h1 < h0:
-        h1 += 1.0  # turn the short way round, through magenta, not back through green
-    rgb = colorsys.hsv_to_rgb((h0 + a * (h1 - h0)) % 1.0, s0 + a * (s1 - s0), v0 + a * (v1 - v0))
-    r, g, b = (round(255 * c) for c in rgb)
+    if a <= 0.5:
+        c0, c1, u = ALPHA_RIGID_RGB, ALPHA_MID_RGB, 2.0 * a
+    else:
+        c0, c1, u = ALPHA_MID_RGB, ALPHA_DEFORMABLE_RGB, 2.0 * a - 1.0
+    r, g, b = (round(x0 + u * (x1 - x0)) for x0, x1 in zip(c0, c1, strict=True))
     return (r, g, b)
 
 

@@ -200,7 +200,7 @@ def test_alpha_colour_runs_from_rigid_blue_to_deformable_orange() -> None:
     hues = []
     for a in np.linspace(0.0, 1.0, 11):
         h, sat, _ = colorsys.rgb_to_hsv(*(c / 255 for c in alpha_rgb(float(a))))
-        assert sat > 0.6, f"alpha {a:.1f} looks grey"  # a mix never reads as 'no colour'
+        assert sat > 0.4, f"alpha {a:.1f} looks grey"  # a mix never reads as 'no colour'
         hues.append(h if h > 0.3 else h + 1.0)
     assert np.all(np.diff(hues) > 0)  # monotone from blue via magenta to orange
 

@@ -293,7 +293,7 @@ def inverse_right_jacobian_so3(phi: np.ndarray, out: np.ndarray | None = None) -
         :math:`J_r^{-1}(\varphi)`, Shape (3, 3).
     """
     res = np.empty((3, 3)) if out is None else out
-    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    x, y, z = phi.tolist() if isinstance(phi, np.ndarray) else (float(v) for v in phi)
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-8:
         c = 1.0 / 12.0 + theta2 / 720.0
@@ -363,18 +363,29 @@ class PoseVelocityTask(mink.Task):
         self.twist_d = np.zeros(6)
         self.dt = 1.0
         nv = model.nv
-        # Buffers filled by update().
-        self.jacp = np.zeros((3, nv))
-        """World-frame point Jacobian of the site, Shape (3, nv)."""
-        self.jacr = np.zeros((3, nv))
-        """World-frame angular Jacobian of the site, Shape (3, nv)."""
+        # Buffers filled by update() (persistent, so views into them stay valid).
         self.jacobian = np.zeros((6, nv))
         """Task Jacobian J = -∂e/∂q, Shape (6, nv)."""
+        self.jacp = self.jacobian[:3]
+        """World-frame point Jacobian of the site, Shape (3, nv) (a view: rows 0-2 of J)."""
+        self.jacr = np.zeros((3, nv))
+        """World-frame angular Jacobian of the site, Shape (3, nv)."""
         self.error = np.zeros(6)
         """Pose error e = x_d ⊖ x [m, rad], Shape (6,)."""
         self.xdot_ff = np.zeros(6)
         """Feed-forward [v_d; J_r^{-1}(φ)ᵀ ω_d], Shape (6,)."""
         self._jrinv = np.zeros((3, 3))
+        self._jrinv_T = self._jrinv.T
+        self._jac_rot = self.jacobian[3:]
+        self._err_p = self.error[:3]
+        self._err_r = self.error[3:]
+        self._ff_v = self.xdot_ff[:3]
+        self._ff_w = self.xdot_ff[3:]
+        self._tw_v = self.twist_d[:3]
+        self._tw_w = self.twist_d[3:]
+        self._views_of: mujoco.MjData | None = None
+        self._site_xpos = np.zeros(3)
+        self._site_xmat = np.zeros(9)
         self._quat = np.zeros(4)
         self._quat_inv = np.zeros(4)
         self._quat_err = np.zeros(4)
@@ -397,21 +408,26 @@ class PoseVelocityTask(mink.Task):
 
     def update(self, configuration: mink.Configuration) -> None:
         """Fill jacp, jacr, jacobian, error and xdot_ff at the configuration's (updated) state."""
-        data = configuration.data
-        sid = self.site_id
-        mujoco.mj_jacSite(self.model, data, self.jacp, self.jacr, sid)
-        err = self.error
-        np.subtract(self.p_world_d, data.site_xpos[sid], out=err[:3])
-        mujoco.mju_mat2Quat(self._quat, data.site_xmat[sid])
+        self.update_from_data(configuration.data)
+
+    def update_from_data(self, data: mujoco.MjData) -> None:
+        """:meth:`update` from an MjData of ``model`` after ``mj_kinematics`` + ``mj_comPos``."""
+        if data is not self._views_of:
+            # Views of this data's site pose (``data.site_xpos`` builds an array per access).
+            self._site_xpos = data.site_xpos[self.site_id]
+            self._site_xmat = data.site_xmat[self.site_id]
+            self._views_of = data
+        mujoco.mj_jacSite(self.model, data, self.jacp, self.jacr, self.site_id)
+        np.subtract(self.p_world_d, self._site_xpos, out=self._err_p)
+        mujoco.mju_mat2Quat(self._quat, self._site_xmat)
         mujoco.mju_negQuat(self._quat_inv, self._quat)
         mujoco.mju_mulQuat(self._quat_err, self.quat_wxyz_d, self._quat_inv)
-        phi = err[3:]
+        phi = self._err_r
         mujoco.mju_quat2Vel(phi, self._quat_err, 1.0)
         jrinv = inverse_right_jacobian_so3(phi, out=self._jrinv)
-        self.jacobian[:3] = self.jacp
-        np.matmul(jrinv, self.jacr, out=self.jacobian[3:])
-        self.xdot_ff[:3] = self.twist_d[:3]
-        np.matmul(jrinv.T, self.twist_d[3:], out=self.xdot_ff[3:])
+        np.matmul(jrinv, self.jacr, out=self._jac_rot)
+        self._ff_v[:] = self._tw_v
+        np.matmul(self._jrinv_T, self._tw_w, out=self._ff_w)
 
     def pose_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Pose error e = [p_d - p; rotvec(R_d Rᵀ)] [m, rad], Shape (6,), world frame."""
@@ -467,6 +483,43 @@ def _validate_inputs(
     return q_arr, p_arr, quat / norm, tw, dt
 
 
+_F64 = np.dtype(np.float64)
+
+
+def _fast_inputs(
+    q: npt.ArrayLike,
+    p_world_d: npt.ArrayLike,
+    quat_wxyz_d: npt.ArrayLike,
+    twist_d: npt.ArrayLike,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """:func:`_validate_inputs` for float64 arrays of the right shapes (the per-step case) in
+    a few attribute checks; anything else (lists, a (3,) twist, bad values) takes the full
+    path, which raises the errors."""
+    if (
+        type(q) is np.ndarray
+        and type(p_world_d) is np.ndarray
+        and type(quat_wxyz_d) is np.ndarray
+        and type(twist_d) is np.ndarray
+        and q.shape == (_NV,)
+        and p_world_d.shape == (3,)
+        and quat_wxyz_d.shape == (4,)
+        and twist_d.shape == (6,)
+        and q.dtype is _F64
+        and p_world_d.dtype is _F64
+        and quat_wxyz_d.dtype is _F64
+        and twist_d.dtype is _F64
+        and type(dt) is float
+        and 0.0 < dt < math.inf
+    ):
+        a, b, c, d = quat_wxyz_d.tolist()
+        norm = math.sqrt(a * a + b * b + c * c + d * d)
+        if 1e-9 < norm < math.inf:
+            quat = quat_wxyz_d if norm == 1.0 else quat_wxyz_d / norm
+            return q, p_world_d, quat, twist_d, dt
+    return _validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
+
+
 class WholeBodyController:
     """The paper's two-level whole-body controller (see the module docstring for the law).
 
@@ -520,24 +573,48 @@ class WholeBodyController:
         self._w2 = np.asarray(self.params.damping_weight, dtype=float)
         self._K = np.asarray(self.params.task_gain, dtype=float)
         self._w3_2gamma = 2.0 * self.params.posture_gain * np.asarray(self.params.posture_weight)
+        self._w1_col = self._w1[:, None]
 
-        # Work buffers.
+        # Work buffers, and views into them and into the task's buffers (made once: a view
+        # costs as much as a small ufunc call).
+        task = self.pose_task
+        self._cfg_data = self.configuration.data
+        self._cfg_qpos = self._cfg_data.qpos
+        self._cfg_constraints = model.neq > 0
+        self._J = task.jacobian
+        self._JT = task.jacobian.T
+        self._jacp_arm = task.jacp[:, _ARM]
+        self._jacr_arm = task.jacr[:, _ARM]
         self._WJ = np.zeros((6, _NV))
         self._H = np.zeros((_NV, _NV))
+        # Writable view of H's diagonal.
+        self._H_diag = np.lib.stride_tricks.as_strided(
+            self._H, shape=(_NV,), strides=((_NV + 1) * self._H.itemsize,)
+        )
         self._f = np.zeros(_NV)
         self._r = np.zeros(6)
         self._ub = np.zeros(_NV)
         self._lb = np.zeros(_NV)
+        self._infeasible = np.zeros(_NV, dtype=bool)
         self._tmp = np.zeros(_NV)
+        self._n = np.zeros(_NV)
+        self._k2w2 = np.zeros(_NV)
         self._A = np.zeros((0, _NV))
         self._sense = np.zeros(_NV, dtype=np.intc)
-        self._diag = np.arange(_NV) * (_NV + 1)
+        self._bounds_dt = math.nan
         self._vdt = np.zeros(_NV)
+        self._neg_vdt = np.zeros(_NV)
         self._J_a = np.zeros((6, 6))
+        self._J_a_p = self._J_a[:3]
+        self._J_a_r = self._J_a[3:]
+        self._J_aT = self._J_a.T
         self._AAt = np.zeros((6, 6))
+        self._AAt_diag = np.diagonal(self._AAt)
         self._JJt = np.zeros((6, 6))
         self._y6 = np.zeros(6)
         self._x6 = np.zeros(6)
+        self._Jn = np.zeros(6)
+        self._absJ = np.zeros((6, _NV))
 
     def set_tracking_gain(self, k_translation: float, k_rotation: float) -> None:
         """Change K at runtime to diag(k_t, k_t, k_t, k_r, k_r, k_r) [1/s], both > 0.
@@ -571,64 +648,74 @@ class WholeBodyController:
         Returns:
             The joint velocities and diagnostics.
         """
-        q_arr, p_d, quat_d, tw, dt = _validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
-        cfg = self.configuration
-        cfg.update(q_arr)
+        q_arr, p_d, quat_d, tw, dt = _fast_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
+        # Forward kinematics as mink's Configuration.update, without its per-call lookups.
+        cfg_data = self._cfg_data
+        self._cfg_qpos[:] = q_arr
+        mujoco.mj_kinematics(self.model, cfg_data)
+        mujoco.mj_comPos(self.model, cfg_data)
+        if self._cfg_constraints:
+            mujoco.mj_makeConstraint(self.model, cfg_data)
         task = self.pose_task
         task.set_target(p_d, quat_d, tw, dt)
-        task.update(cfg)
-        J = task.jacobian
+        task.update_from_data(cfg_data)
+        J = self._J
 
-        w = self._manipulability(task.jacp, task.jacr)
+        w = self._manipulability()
         k = damping_factor(w, self.params)
 
         # QP in Δq = q̇ dt, as mink builds it: H = Jᵀ W1 J + k² W2, f = -Jᵀ W1 dt (ẋ_ff + K e).
-        WJ = np.multiply(self._w1[:, None], J, out=self._WJ)
-        H = np.matmul(J.T, WJ, out=self._H)
-        H.flat[self._diag] += (k * k) * self._w2
+        WJ = np.multiply(self._w1_col, J, out=self._WJ)
+        H = np.matmul(self._JT, WJ, out=self._H)
+        self._H_diag += np.multiply(self._w2, k * k, out=self._k2w2)
         r = np.multiply(self._K, task.error, out=self._r)
         r += task.xdot_ff
         r *= -dt
         f = np.matmul(r, WJ, out=self._f)
 
         # Box bounds on Δq: VelocityLimit ∩ ConfigurationLimit.
+        if dt != self._bounds_dt:
+            np.multiply(self._vmax, dt, out=self._vdt)
+            np.negative(self._vdt, out=self._neg_vdt)
+            self._bounds_dt = dt
         g = self._gain_q
-        vdt = np.multiply(self._vmax, dt, out=self._vdt)
         ub = np.subtract(self._q_upper, q_arr, out=self._ub)
         ub *= g
-        np.minimum(ub, vdt, out=ub)
+        np.minimum(ub, self._vdt, out=ub)
         lb = np.subtract(self._q_lower, q_arr, out=self._lb)
         lb *= g
-        np.negative(vdt, out=vdt)
-        np.maximum(lb, vdt, out=lb)
+        np.maximum(lb, self._neg_vdt, out=lb)
 
-        zeros = np.zeros(_NV)
-        error = task.error.copy()
-        if (lb > ub).any():
-            return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
+        if np.greater(lb, ub, out=self._infeasible).any():
+            return self._failed(w, k)
         x, _, exitflag, _ = daqp.solve(
             H, f, self._A, ub, lb, self._sense, primal_tol=self.params.qp_primal_tol
         )
         if exitflag < 1:
-            return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
+            return self._failed(w, k)
         # Clip away what is left of the solver's primal tolerance, then Δq -> q̇.
-        qdot_task = np.minimum(x, ub)
+        qdot_task = np.minimum(x, ub, out=x)
         np.maximum(qdot_task, lb, out=qdot_task)
         qdot_task /= dt
 
-        qdot_null, s = self._null_space(J, q_arr, qdot_task, lb / dt, ub / dt)
-        qdot = qdot_task + qdot_null
-        return WholeBodyResult(qdot, True, w, k, error, qdot_task, qdot_null, s)
+        qdot_null, s = self._null_space(J, q_arr, qdot_task, lb, ub, dt)
+        return _result(
+            qdot_task + qdot_null, True, w, k, task.error.copy(), qdot_task, qdot_null, s
+        )
 
-    def _manipulability(self, jacp: np.ndarray, jacr: np.ndarray) -> float:
+    def _failed(self, w: float, k: float) -> WholeBodyResult:
+        zeros = np.zeros(_NV)
+        error = self.pose_task.error.copy()
+        return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
+
+    def _manipulability(self) -> float:
         """w = sqrt(det(J_a J_aᵀ)) as the product of the Cholesky diagonal (0 if singular)."""
-        J_a = self._J_a
-        J_a[:3] = jacp[:, _ARM]
-        J_a[3:] = jacr[:, _ARM]
-        A = np.matmul(J_a, J_a.T, out=self._AAt)
+        np.copyto(self._J_a_p, self._jacp_arm)
+        np.copyto(self._J_a_r, self._jacr_arm)
+        A = np.matmul(self._J_a, self._J_aT, out=self._AAt)
         if mujoco.mju_cholFactor(A, 0.0) < 6:
             return 0.0
-        return math.prod(A.flat[::7].tolist())
+        return math.prod(self._AAt_diag.tolist())
 
     def _null_space(
         self,
@@ -637,41 +724,78 @@ class WholeBodyController:
         qdot_task: np.ndarray,
         lb: np.ndarray,
         ub: np.ndarray,
+        dt: float,
     ) -> tuple[np.ndarray, float]:
-        """s N q̇_0 and s (see the module docstring); lb, ub are the q̇ bounds [m/s, rad/s]."""
+        """s N q̇_0 and s (see the module docstring); lb, ub are the Δq bounds [m, rad]."""
         qdot0 = np.subtract(self.q_def, q, out=self._tmp)
         qdot0 *= self._w3_2gamma
-        if not qdot0.any():
+        q0 = qdot0.tolist()
+        q0_max = max(map(abs, q0))
+        if q0_max == 0.0:
             return np.zeros(_NV), 1.0
         # Fast path: J⁺J q̇_0 = Jᵀ (J Jᵀ)⁻¹ J q̇_0 by Cholesky (MuJoCo's, in C), accepted only
         # if J n is round-off small; otherwise (rank-deficient or ill-conditioned J) the SVD.
-        JJt = np.matmul(J, J.T, out=self._JJt)
+        JJt = np.matmul(J, self._JT, out=self._JJt)
         if mujoco.mju_cholFactor(JJt, 0.0) == 6:
             y = np.matmul(J, qdot0, out=self._y6)
             mujoco.mju_cholSolve(self._x6, JJt, y)
-            n = qdot0 - J.T @ self._x6
-            residual = float(np.abs(J @ n).max())
-            if residual <= 1e-12 * float(np.abs(J).max()) * float(np.abs(qdot0).max()):
-                return _scale_into_box(qdot_task, n, lb, ub)
+            n = np.matmul(self._x6, J, out=self._n)
+            np.subtract(qdot0, n, out=n)
+            residual = max(map(abs, np.matmul(J, n, out=self._Jn).tolist()))
+            J_max = float(np.abs(J, out=self._absJ).max())
+            if residual <= 1e-12 * J_max * q0_max:
+                return _scale_into_box(qdot_task, n, lb, ub, dt)
         _, sv, Vt = np.linalg.svd(J, full_matrices=True)
         rank = int(np.count_nonzero(sv > self.params.null_space_rcond * sv[0]))
         Z = Vt[rank:]
         n = Z.T @ (Z @ qdot0)
-        return _scale_into_box(qdot_task, n, lb, ub)
+        return _scale_into_box(qdot_task, n, lb, ub, dt)
+
+
+_new_object = object.__new__
+
+
+def _result(
+    qdot: np.ndarray,
+    ok: bool,
+    manipulability: float,
+    damping: float,
+    task_error: np.ndarray,
+    qdot_task: np.ndarray,
+    qdot_null: np.ndarray,
+    null_scale: float,
+) -> WholeBodyResult:
+    """``WholeBodyResult(...)`` without the frozen dataclass' per-field ``object.__setattr__``
+    (≈ 3 µs here); the same object (fields, equality, repr)."""
+    res = _new_object(WholeBodyResult)
+    res.__dict__.update(
+        qdot=qdot,
+        ok=ok,
+        manipulability=manipulability,
+        damping=damping,
+        task_error=task_error,
+        qdot_task=qdot_task,
+        qdot_null=qdot_null,
+        null_scale=null_scale,
+    )
+    return res
 
 
 def _scale_into_box(
-    x: np.ndarray, n: np.ndarray, lb: np.ndarray, ub: np.ndarray
+    x: np.ndarray, n: np.ndarray, lb: np.ndarray, ub: np.ndarray, dt: float
 ) -> tuple[np.ndarray, float]:
-    """Largest s in [0, 1] with lb <= x + s n <= ub (x assumed inside); returns (s n, s)."""
+    """Largest s in [0, 1] with lb <= (x + s n) dt <= ub (x assumed inside); returns (s n, s).
+
+    ``x``, ``n`` are velocities [m/s, rad/s], ``lb``, ``ub`` bounds on Δq = q̇ dt [m, rad].
+    """
     s = 1.0
     for ni, xi, lo, hi in zip(n.tolist(), x.tolist(), lb.tolist(), ub.tolist(), strict=True):
         if ni > 0.0:
-            room = hi - xi
+            room = hi / dt - xi
             if room < s * ni:
                 s = max(room, 0.0) / ni
         elif ni < 0.0:
-            room = lo - xi
+            room = lo / dt - xi
             if room > s * ni:
                 s = min(room, 0.0) / ni
     return s * n, s

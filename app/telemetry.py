@@ -8,13 +8,14 @@
 * headless, from the stepping loop (:meth:`Telemetry.on_step`, for trials, tests and
   :func:`measure_overhead`), on simulated time:
 
-a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.2 s) and
-a recording every ``file_period_s`` (1 s). Each send turns the rows and frames waiting for
-that output into one Arrow record batch (one column per entity and component) and then into
-rerun chunks, one per entity. Rerun's cost is per chunk (~0.1 ms here, and ~1.5 kB of schema in
-a file), not per value: this is ~40x cheaper than one ``log`` call per scalar and ~3x cheaper
-than one ``send_columns`` call per entity (measured here), and a recording written once a
-second stays small.
+a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.25 s)
+and a recording written every ``file_period_s`` (1 s). Each send turns the rows and frames
+waiting for that output into Arrow columns, one rerun chunk per entity (the SDK's
+``send_arrow_chunk``). Rerun's cost is per chunk (~0.1-0.2 ms of CPU here, and ~1.5 kB of
+schema in a file), hardly per value: this is ~40x cheaper than one ``log`` call per scalar and
+~3x cheaper than one ``send_columns`` call per entity (measured here), vectors are one
+multi-series entity each, the 3D scene is a handful of entities with instance poses, and a
+recording written once a second stays small.
 
 Outputs (any combination, switchable at runtime):
 
@@ -53,6 +54,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.parse
 import uuid
 import weakref
 from collections.abc import Callable, Sequence
@@ -63,8 +65,8 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 import rerun.archetypes as rra
+import rerun_bindings as bindings
 from rerun._send_columns import TimeColumn
-from rerun.chunk import Chunk
 from rerun.recording_stream import RecordingStream
 
 from app import blueprint as bp
@@ -114,10 +116,12 @@ class TelemetryParams:
         connect_url: gRPC URL of a running viewer for ``connect``
             (``rerun+http://HOST:PORT/proxy``); None: rerun's default (127.0.0.1:9876).
         recordings_dir: Directory of generated recordings (created when needed).
-        scalar_rate_hz: Rate of the scalar signals [Hz], in [100, 1 / control_dt]: the control
-            steps whose number is a multiple of ``round(1 / (rate * control_dt))`` (500: all).
+        scalar_rate_hz: Rate of the scalar signals [Hz], in [100, 2000] (at most one row per
+            control step): the control steps whose number is a multiple of
+            ``round(1 / (rate * control_dt))`` (500 Hz: all).
             Rerun stores a row id and both time stamps (32 B) per row and entity, so the file
-            size grows with this rate (100 Hz: ~4 MB per simulated minute, 500 Hz: ~14 MB).
+            size grows with this rate (measured: 100 Hz ~7.5 MB per simulated minute with the 3D
+            scene, 500 Hz ~18 MB).
         pose_rate_hz: Rate of the 3D frames (links, object, hand, arrows) [Hz], in (0, 120].
         live_period_s: Time between two sends to the live viewer [s] (wall time in the
             thread, simulated time headless), in [0.02, 2]: the live latency. Each send costs
@@ -137,7 +141,7 @@ class TelemetryParams:
     recordings_dir: str = "recordings"
     scalar_rate_hz: float = 100.0
     pose_rate_hz: float = 30.0
-    live_period_s: float = 0.2
+    live_period_s: float = 0.25
     file_period_s: float = 1.0
     application_id: str = "cocarry"
     min_free_mb: float = 64.0
@@ -278,16 +282,15 @@ def _arrows(vectors: np.ndarray, scales: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------- arrow columns
-_DESCRIPTORS: dict[str, tuple[dict[bytes, bytes], pa.DataType]] = {}
+_DESCRIPTORS: dict[str, tuple[Any, pa.ListType]] = {}
 
 
-def _descriptor(component: str) -> tuple[dict[bytes, bytes], pa.DataType]:
-    """Field metadata and Arrow type of ``Archetype:field`` as rerun itself writes them."""
+def _descriptor(component: str) -> tuple[Any, pa.ListType]:
+    """Rerun's descriptor and Arrow (list) type of the component ``Archetype:field``."""
     if not _DESCRIPTORS:
         zero3, quat = [[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0, 1.0]]
         templates = (
             rra.Scalars.columns(scalars=[0.0]),
-            rra.Transform3D.columns(translation=zero3, quaternion=quat),
             rra.Capsules3D.columns(
                 lengths=[1.0], radii=[1.0], translations=zero3, quaternions=quat, colors=[0]
             ),
@@ -298,62 +301,42 @@ def _descriptor(component: str) -> tuple[dict[bytes, bytes], pa.DataType]:
             rra.Points3D.columns(positions=zero3),
         )
         for columns in templates:
-            chunk = Chunk.from_columns(
-                "/_", indexes=[TimeColumn("_t", sequence=[0])], columns=columns
-            )
-            for f in chunk.to_record_batch().schema:
-                md = dict(f.metadata or {})
-                if md.get(b"rerun:kind") == b"data":
-                    _DESCRIPTORS[f.name] = (md, f.type)
+            for column in columns:
+                descriptor = column.component_descriptor()
+                _DESCRIPTORS[str(descriptor)] = (descriptor, column.as_arrow_array().type)
     return _DESCRIPTORS[component]
 
 
-_FIELDS: dict[tuple[str, str, bool], pa.Field] = {}
-_SCHEMAS: dict[tuple[int, ...], pa.Schema] = {}
-_INDEX_FIELDS = (
-    pa.field(bp.STEP_TIMELINE, pa.int64()),
-    pa.field(bp.TIME_TIMELINE, pa.duration("ns")),
-)
-
-
 class _Columns:
-    """One Arrow record batch: the index columns and any number of entity/component columns.
+    """Columns of any number of entities over the same rows (control steps).
 
-    Every component column holds either one value per row or ``per_row`` values per row (a
-    list column). Fields and schemas are cached: a send re-creates only the arrays.
+    Each entity becomes one rerun chunk, sent with the SDK's lowest-level call
+    (``send_arrow_chunk``: Arrow arrays in, no per-field metadata to parse; measured ~35 %
+    cheaper than a record batch through ``rerun.chunk.Chunk``). Every component column
+    holds one value or ``per_row`` values per row.
     """
 
     def __init__(self, steps: np.ndarray, dt_ns: int) -> None:
         steps = np.asarray(steps, dtype=np.int64)
         self.n = len(steps)
-        self.fields: list[pa.Field] = list(_INDEX_FIELDS)
-        self.arrays: list[pa.Array] = [pa.array(steps), pa.array(steps * dt_ns, pa.duration("ns"))]
+        self.timelines = {
+            bp.STEP_TIMELINE: pa.array(steps),
+            bp.TIME_TIMELINE: pa.array(steps * dt_ns, pa.duration("ns")),
+        }
+        self.entities: dict[str, dict[Any, pa.Array]] = {}
 
-    def _add(self, entity: str, component: str, array: pa.Array, ragged: bool) -> None:
-        key = (entity, component, ragged)
-        field = _FIELDS.get(key)
-        if field is None:
-            md = dict(_descriptor(component)[0])
-            md[b"rerun:entity_path"] = entity.encode()
-            field = _FIELDS[key] = pa.field(f"{entity}:{component}", array.type, metadata=md)
-        self.fields.append(field)
-        self.arrays.append(array)
-
-    def _offsets(self, per_row: int) -> pa.Array:
-        return pa.array(np.arange(0, self.n * per_row + 1, per_row, dtype=np.int32))
+    def _add(self, entity: str, component: str, inner: pa.Array, per_row: int | None) -> None:
+        descriptor, list_type = _descriptor(component)
+        k = 1 if per_row is None else per_row
+        offsets = pa.array(np.arange(0, self.n * k + 1, k, dtype=np.int32))
+        array = pa.ListArray.from_arrays(offsets, inner, type=list_type)
+        self.entities.setdefault(entity, {})[descriptor] = array
 
     def scalars(self, entity: str, values: np.ndarray) -> None:
         """``values`` Shape (n,) (one series) or (n, k) (k series)."""
         v = np.asarray(values, dtype=np.float64)
-        if v.ndim == 1:
-            self._add(entity, "Scalars:scalars", pa.array(v), False)
-            return
-        flat = pa.array(v.ravel())
         self._add(
-            entity,
-            "Scalars:scalars",
-            pa.ListArray.from_arrays(self._offsets(v.shape[1]), flat),
-            True,
+            entity, "Scalars:scalars", pa.array(v.ravel()), None if v.ndim == 1 else v.shape[1]
         )
 
     def vectors(
@@ -363,35 +346,27 @@ class _Columns:
         _, list_type = _descriptor(component)
         flat = pa.array(np.asarray(values, dtype=np.float32).ravel())
         inner = pa.FixedSizeListArray.from_arrays(flat, type=list_type.value_type)
-        if per_row is None:
-            self._add(entity, component, inner, False)
-        else:
-            array = pa.ListArray.from_arrays(self._offsets(per_row), inner, type=list_type)
-            self._add(entity, component, array, True)
+        self._add(entity, component, inner, per_row)
 
     def flat(
         self, entity: str, component: str, values: np.ndarray, per_row: int | None = None
     ) -> None:
         """Scalar components (float32 lengths/radii, uint32 colours): one or ``per_row``."""
         _, list_type = _descriptor(component)
-        inner = pa.array(np.asarray(values), type=list_type.value_type)
-        if per_row is None:
-            self._add(entity, component, inner, False)
-        else:
-            array = pa.ListArray.from_arrays(self._offsets(per_row), inner, type=list_type)
-            self._add(entity, component, array, True)
+        self._add(
+            entity, component, pa.array(np.asarray(values), type=list_type.value_type), per_row
+        )
 
-    def chunks(self) -> list[Chunk]:
-        if self.n == 0 or len(self.arrays) <= 2:
-            return []
-        key = tuple(id(f) for f in self.fields)
-        schema = _SCHEMAS.get(key)
-        if schema is None:
-            if len(_SCHEMAS) > 64:
-                _SCHEMAS.clear()
-            schema = _SCHEMAS[key] = pa.schema(self.fields)
-        batch = pa.RecordBatch.from_arrays(self.arrays, schema=schema)
-        return Chunk.from_record_batch(batch, index=_INDEX)
+    def send(self, rec: RecordingStream) -> int:
+        """Send one chunk per entity to ``rec``; returns the number of chunks."""
+        if self.n == 0:
+            return 0
+        native = rec.to_native()
+        for entity, components in self.entities.items():
+            bindings.send_arrow_chunk(
+                entity, timelines=self.timelines, components=components, recording=native
+            )
+        return len(self.entities)
 
 
 # ----------------------------------------------------------------------- scalar layout
@@ -645,21 +620,24 @@ def _rerun_cli() -> str:
     return found
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Ask Linux to SIGTERM the child when its parent dies (no orphaned viewer servers)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except Exception:
-        pass
+_WATCHDOG_SH = """
+"$@" &
+child=$!
+echo "$child"
+read -r _ignored
+kill "$child" 2>/dev/null
+wait "$child"
+"""
+"""Runs the viewer and kills it when stdin reaches EOF: when this process closes the pipe or
+dies in any way (even SIGKILL), so no viewer server outlives the app."""
 
 
 class _ServedViewer:
     """``rerun --serve-web`` bound to 127.0.0.1: web viewer (HTTP) + gRPC proxy, loopback only.
 
     The SDK's own ``serve_grpc``/``serve_web_viewer`` listen on every interface (0.0.0.0);
-    the CLI takes ``--bind``, so the viewer runs in a subprocess that dies with this one.
+    the CLI takes ``--bind``, so the viewer runs in a subprocess, under a tiny ``sh`` watchdog
+    that ends it when this process goes away.
     """
 
     def __init__(self, memory_limit: str, timeout_s: float = 20.0) -> None:
@@ -670,36 +648,43 @@ class _ServedViewer:
             "--server-memory-limit", memory_limit,
         ]  # fmt: skip
         env = dict(os.environ, RERUN_ANALYTICS="false")
+        sh = shutil.which("sh")
+        # Not a POSIX system (no sh): no watchdog.
+        cmd_line = args if sh is None else [sh, "-c", _WATCHDOG_SH, "sh", *args]
         self.proc = subprocess.Popen(
-            args,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
+            cmd_line,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             env=env,
-            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
         )
+        self._pid = self.proc.pid
+        if sh is not None and self.proc.stdout is not None:
+            first = self.proc.stdout.readline().decode(errors="replace").strip()
+            if first.isdigit():
+                self._pid = int(first)
+        for stream in (self.proc.stdout, self.proc.stderr):  # never block the viewer on a pipe
+            if stream is not None:
+                threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
         deadline = time.monotonic() + timeout_s
         pending = {self.grpc_port, self.web_port}
         while pending:
             if self.proc.poll() is not None:
-                err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr else ""
                 raise TelemetryError(
-                    f"the rerun web viewer exited at start (status {self.proc.returncode}): "
-                    f"{err.strip()[-400:]}"
+                    f"the rerun web viewer exited at start (status {self.proc.returncode}); "
+                    "run `rerun --serve-web --bind 127.0.0.1` to see why"
                 )
             if time.monotonic() > deadline:
                 self.close()
                 raise TelemetryError(f"the rerun web viewer did not listen within {timeout_s} s")
             for port in list(pending):
-                with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-                    s.settimeout(0.2)
-                    if s.connect_ex(("127.0.0.1", port)) == 0:
+                with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+                    probe.settimeout(0.2)
+                    if probe.connect_ex(("127.0.0.1", port)) == 0:
                         pending.discard(port)
             time.sleep(0.05)
-        if self.proc.stderr is not None:  # keep draining its log so it never blocks on a pipe
-            threading.Thread(target=self._drain, args=(self.proc.stderr,), daemon=True).start()
         self.grpc_url = f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
-        quoted = self.grpc_url.replace(":", "%3A").replace("/", "%2F").replace("+", "%2B")
+        quoted = urllib.parse.quote(self.grpc_url, safe="")
         self.viewer_url = f"http://127.0.0.1:{self.web_port}/?url={quoted}"
 
     @staticmethod
@@ -712,16 +697,20 @@ class _ServedViewer:
 
     @property
     def pid(self) -> int:
-        return int(self.proc.pid)
+        """Process id of the viewer itself (not of its watchdog)."""
+        return self._pid
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=5)
+        if self.proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                self.proc.stdin.close()  # EOF: the watchdog ends the viewer
+        try:
+            self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(OSError):
+                os.kill(self._pid, signal.SIGKILL)
+            self.proc.kill()
+            self.proc.wait(timeout=5)
 
 
 # ------------------------------------------------------------------------------ telemetry
@@ -1178,17 +1167,17 @@ class Telemetry:
         self.send(None)
 
     def _flush_output(self, out: _Output) -> None:
-        chunks: list[Chunk] = []
+        batches: list[_Columns] = []
         if out.rows:
             rows = np.concatenate(out.rows) if len(out.rows) > 1 else out.rows[0]
             out.rows = []
-            chunks += self._scalar_chunks(rows, rows[:, _C["step"]].astype(np.int64))
+            batches.append(self._scalar_columns(rows))
         if out.frames:
             frames, out.frames = out.frames, []
-            chunks += self._frame_chunks(frames)
-        if chunks:
-            self._guarded(out, lambda rec: rec.send_chunks(chunks))
-            self.stats.chunks += len(chunks)
+            if self._kin is not None:
+                batches.append(self._frame_columns(frames, self._kin))
+        for cols in batches:
+            self.stats.chunks += self._guarded(out, cols.send) or 0
         if out.events:
             events, out.events = out.events, []
             self._guarded(out, lambda rec: self._send_events(rec, events))
@@ -1205,9 +1194,10 @@ class Telemetry:
             columns=rra.TextLog.columns(text=[e[1] for e in events], level=[e[2] for e in events]),
         )
 
-    def _guarded(self, out: _Output, action: Callable[[RecordingStream], None]) -> None:
+    def _guarded(self, out: _Output, action: Callable[[RecordingStream], Any]) -> Any:
+        """``action(out.rec)``; on failure the output is closed and the reason reported."""
         try:
-            action(out.rec)
+            return action(out.rec)
         except Exception as error:
             if out is self._file:
                 self._fail_file(f"write failed: {error}")
@@ -1219,24 +1209,22 @@ class Telemetry:
                     self._served.close()
                     self._served = None
                 self._error(f"live output {mode} failed and was turned off: {error}")
+            return None
 
-    def _scalar_chunks(self, rows: np.ndarray, steps: np.ndarray) -> list[Chunk]:
+    def _scalar_columns(self, rows: np.ndarray) -> _Columns:
         ext = np.empty((len(rows), _N_CH + 2))
         ext[:, :_N_CH] = rows
         ext[:, _F_NORM] = np.linalg.norm(rows[:, _C["f_x"] : _C["f_z"] + 1], axis=1)
         ext[:, _BASE_SPEED] = np.hypot(rows[:, _C["qdot_0"]], rows[:, _C["qdot_1"]])
-        cols = _Columns(steps, self._dt_ns)
+        cols = _Columns(rows[:, _C["step"]].astype(np.int64), self._dt_ns)
         for entity, idx, _, _ in self._layout:
             cols.scalars(entity, ext[:, idx[0]] if len(idx) == 1 else ext[:, idx])
-        return cols.chunks()
+        return cols
 
-    def _frame_chunks(self, frames: list[Snapshot]) -> list[Chunk]:
-        kin = self._kin
-        if kin is None:
-            return []
+    def _frame_columns(self, frames: list[Snapshot], kin: _Kinematics) -> _Columns:
         cols = _Columns(np.array([f.step for f in frames], dtype=np.int64), self._dt_ns)
         kin.frame_columns(frames, cols)
-        return cols.chunks()
+        return cols
 
     # ------------------------------------------------------------------ drivers
     def on_step(self, session: Any = None) -> None:

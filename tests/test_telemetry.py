@@ -347,6 +347,24 @@ def test_served_web_viewer_listens_on_loopback_only() -> None:
         os.kill(pid, 0)  # the viewer process is gone
 
 
+def test_connect_streams_to_a_running_viewer_and_switches_live_modes() -> None:
+    session = _session()
+    try:
+        server = Telemetry(session, TelemetryParams(live="serve"), track_points=TRACK)
+    except TelemetryError as error:  # pragma: no cover
+        pytest.skip(str(error))
+    try:
+        assert server.grpc_url is not None
+        client = Telemetry(session, TelemetryParams(live="connect", connect_url=server.grpc_url))
+        assert client.live_mode == "connect" and client.viewer_url is None
+        _drive(session, client, 0.5)
+        assert client.stats.chunks > 0 and not client.errors
+        assert client.set_live("off") is None and client.live_mode == "off"
+        client.close()
+    finally:
+        server.close()
+
+
 def test_unwritable_paths_give_clear_errors_and_the_session_runs(tmp_path: Path) -> None:
     session = _session()
     blocker = tmp_path / "a_file"

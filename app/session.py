@@ -52,6 +52,7 @@ from scenes.world import World
 __all__ = ["Session", "SessionParams", "WorkspaceBox"]
 
 _SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 3.0}
+_STOP_STATES = ("protective_stop", "qp_failed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,6 +176,7 @@ class Session:
         self._t0 = 0.0
         self._hold_until_t = -1.0
         self._tare_from_t = -1.0
+        self._clamp_notice_t = -math.inf
         self._bind_world()
         self.reset(count=False)
 
@@ -357,8 +359,22 @@ class Session:
         elif isinstance(c, cmd.SetAdmittance):
             self.controller.tune(mass_kg=c.mass_kg, damping_ns_m=c.damping_ns_m)
         elif isinstance(c, cmd.SetReference):
+            min_window_s = 2 * self.control_dt_s
+            if not float(c.window_s) >= min_window_s:  # also NaN
+                # (0, 2 dt) passes ReferenceParams, but a window of < 2 samples has no integral.
+                raise ValueError(
+                    f"window_s must be in [{min_window_s:g}, 10] [s] (2 control periods or "
+                    f"more), got {c.window_s}"
+                )
             self.controller.tune(window_s=c.window_s, eps_m=c.eps_m)
         elif isinstance(c, cmd.SetTrackingGain):
+            k_max = 1.0 / self.control_dt_s
+            if not (float(c.k_translation) <= k_max and float(c.k_rotation) <= k_max):
+                # K dt > 1 overshoots the reference within one control period.
+                raise ValueError(
+                    f"tracking gains must be in (0, {k_max:g}] [1/s] (1 / control period), got "
+                    f"{c.k_translation}, {c.k_rotation}"
+                )
             self.wbc.set_tracking_gain(c.k_translation, c.k_rotation)
         elif isinstance(c, cmd.SetHumanArm):
             HumanArmParams(stiffness_n_m=c.stiffness_n_m, damping_ns_m=c.damping_ns_m)
@@ -366,6 +382,8 @@ class Session:
         elif isinstance(c, cmd.SetMocap):
             self.mocap.set_params(dataclasses.replace(self.mocap.params, rate_hz=c.rate_hz))
         elif isinstance(c, cmd.SetPaused):
+            if not isinstance(c.paused, (bool, np.bool_)):
+                raise TypeError(f"paused must be True or False, got {c.paused!r}")
             self._paused = bool(c.paused)
         elif isinstance(c, cmd.Reset):
             self.reset()
@@ -386,10 +404,14 @@ class Session:
         if dist > ws.max_step_m:
             q = hand + offset * (ws.max_step_m / dist)
         if not np.allclose(q, p, atol=1e-9):
-            self.notice(
-                "hand target clamped to the workspace: "
-                f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) -> ({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
-            )
+            t = float(self.data.time)
+            if not (0.0 <= t - self._clamp_notice_t < 1.0):  # one notice per second of a drag
+                self._clamp_notice_t = t
+                self.notice(
+                    "hand target clamped to the workspace: "
+                    f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) -> "
+                    f"({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
+                )
         self.world.set_human_target(q)
 
     def _cancel_retare(self) -> None:
@@ -495,8 +517,14 @@ class Session:
         out = self.safety.filter(result.qdot, float(np.linalg.norm(f_h)), self._qp_ok, dt)
         self._qdot = out.qdot
         state = str(out.state)
-        if state != self._safety_state and state in ("protective_stop", "qp_failed"):
+        if state != self._safety_state and state in _STOP_STATES:
             self.notice(f"protective stop: {out.reason}")
+        elif state not in _STOP_STATES and self._safety_state in _STOP_STATES:
+            sp = self.safety.params
+            self.notice(
+                f"protective stop released (|F_H| below {sp.release_force_n:g} N for "
+                f"{sp.release_hold_s:g} s); the robot moves again"
+            )
         self._safety_state, self._safety_reason = state, out.reason
         if state in ("protective_stop", "qp_failed"):
             # The robot stops: keep the reference on the robot so nothing winds up.

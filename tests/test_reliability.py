@@ -57,6 +57,12 @@ def _wait(pred: Any, timeout_s: float = 30.0, what: str = "condition") -> None:
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
+@pytest.fixture(scope="module")
+def session() -> Session:
+    """One partial/ACI session for the tests that leave it as they found it."""
+    return Session(_fast())
+
+
 def _rrd_events(path: Path) -> list[str]:
     """Texts of the ``/events`` log of a recording."""
     from rerun.chunk import RrdReader
@@ -267,3 +273,183 @@ def test_a_fault_in_every_step_falls_back_to_the_start_settings() -> None:
         assert any("back to the start settings" in n for n in s.latest().notices)
     finally:
         runner.stop()
+
+
+# ------------------------------------------------------------------------ bad values (API)
+BAD_PARAMETERS = [
+    (cmd.SetAdmittance(0.0, 30.0), "mass_kg must be finite and in (0, inf) [kg], got 0.0"),
+    (cmd.SetAdmittance(6.0, 0.0), "damping_ns_m must be finite and in (0, inf) [N·s/m]"),
+    (cmd.SetAdmittance(float("nan"), 30.0), "mass_kg must be finite and in (0, inf)"),
+    (cmd.SetReference(0.0, 1e-4), "window_s must be in [0.004, 10] [s]"),
+    (cmd.SetReference(1e-9, 1e-4), "window_s must be in [0.004, 10] [s]"),
+    (cmd.SetReference(0.25, 0.0), "eps_m must be in (0, 1] [m], got 0.0"),
+    (cmd.SetReference(0.25, -1.0), "eps_m must be in (0, 1] [m], got -1.0"),
+    (cmd.SetTrackingGain(0.0, 0.1), "task_gain must be finite and in (0, inf)"),
+    (cmd.SetTrackingGain(1e6, 0.1), "tracking gains must be in (0, 500] [1/s]"),
+    (cmd.SetHumanArm(0.0, 40.0), "stiffness_n_m must be > 0"),
+    (cmd.SetHumanArm(500.0, -1.0), "damping_ns_m must be >= 0"),
+    (cmd.SetMocap(0.0), "rate_hz must be in [1, 2000] Hz"),
+    (cmd.SetDeformability(1.5), "deformability must be in [0, 1], got 1.5"),
+    (cmd.SetObject("banana"), "valid presets: rigid, partial, rope"),
+    (cmd.SetController("pid"), "valid names: 'aci', 'admittance'"),
+    (cmd.SetPaused("no"), "paused must be True or False"),  # type: ignore[arg-type]
+]
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    BAD_PARAMETERS,
+    ids=[f"{type(c).__name__}-{i}" for i, (c, _) in enumerate(BAD_PARAMETERS)],
+)
+def test_invalid_parameters_are_rejected_and_the_old_values_kept(
+    session: Session, command: cmd.Command, message: str
+) -> None:
+    """M -> 0, D -> 0, W_l -> 0, eps <= 0, absurd gains, unknown names: a notice that says the
+    valid range, nothing changed, the simulation steps on."""
+    before = (session.controller.params, session.wbc.params, session.world.human_params,
+              session.mocap.params)  # fmt: skip
+    name, ctrl = session.latest().object_name, session.latest().controller
+    n0 = session.notice_count
+    session.submit(command)
+    snap = _assert_still_steps(session, 0.05)
+    notices = _new_notices(session, n0)
+    assert any(n.startswith(f"rejected {type(command).__name__}: ") and message in n
+               for n in notices), notices  # fmt: skip
+    assert session.controller.params == before[0] and session.wbc.params == before[1]
+    assert session.world.human_params == before[2] and session.mocap.params == before[3]
+    assert (snap.object_name, snap.controller, snap.paused) == (name, ctrl, False)
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ((float("nan"), 0.0, 1.0), "rejected SetHandTarget: hand target must be 3 finite numbers"),
+        ((float("inf"), 0.0, 0.0), "rejected SetHandTarget: hand target must be 3 finite numbers"),
+        ((1e9, -1e9, 1e9), "hand target clamped to the workspace"),
+        ((40.0, 0.0, 1.0), "hand target clamped to the workspace"),
+        ((2.0, 0.0, -5.0), "hand target clamped to the workspace"),
+    ],
+)
+def test_bad_hand_targets_are_rejected_or_clamped(
+    session: Session, bad: tuple[float, float, float], message: str
+) -> None:
+    session.run(1.0)  # clamp notices are rate limited to one per second of simulated time
+    hand = session.world.human_hand_pos()
+    n0 = session.notice_count
+    session.submit(cmd.SetHandTarget(bad))
+    session.step()
+    assert any(n.startswith(message) for n in _new_notices(session, n0))
+    target = session.latest().p_world_target
+    ws = session.params.workspace
+    assert np.all(target >= np.array(ws.lower) - 1e-9) and np.all(target <= np.array(ws.upper))
+    assert np.linalg.norm(target - hand) <= ws.max_step_m + 1e-9
+    _assert_still_steps(session, 0.1)
+    session.submit(cmd.SetHandTarget.of(session.world.rest_target()))
+    session.run(0.5)
+
+
+def test_clamp_notices_do_not_flood(session: Session) -> None:
+    """A drag that stays outside the workspace for 1 s gets one notice, not 500."""
+    session.run(1.0)
+    n0 = session.notice_count
+    for _ in range(500):
+        session.submit(cmd.SetHandTarget((40.0, 0.0, 1.0)))
+        session.step()
+    clamps = [n for n in _new_notices(session, n0) if "clamped" in n]
+    assert 1 <= len(clamps) <= 2
+    session.submit(cmd.SetHandTarget.of(session.world.rest_target()))
+    session.run(2.0)
+
+
+# ------------------------------------------------------------------------ dragged too far
+@pytest.mark.parametrize("obj", ["rigid", "rope"])
+def test_a_hand_dragged_far_away_is_clamped_and_the_object_holds(obj: str) -> None:
+    """The gizmo pulled 5 m away (then 3 m up and sideways) at every step for 3 s: each target
+    is clamped to 0.6 m from the hand, the arm pulls with at most its 250 N per axis, the robot
+    stops (force limit) and the object neither tears off the hand nor explodes."""
+    s = Session(_fast(object=obj))
+    n0 = s.notice_count
+    gap = 0.0
+    ws = s.params.workspace
+    for k in range(1500):
+        hand = s.world.human_hand_pos()
+        far = np.array([5.0, 0.0, 0.0]) if k < 1000 else np.array([0.0, 3.0, 3.0])
+        s.submit(cmd.SetHandTarget.of(hand + far))
+        s.step()
+        assert np.linalg.norm(s.world.human_target - hand) <= ws.max_step_m + 1e-9
+        assert np.all(np.abs(s.world.human_arm_force()) <= s.world.human_params.max_force_n + 1e-6)
+        gap = max(gap, _grip_gap_m(s))
+    snap = s.latest()
+    assert snap.auto_resets == 0 and s.world.warnings() == {}
+    assert gap < 0.03, f"the grip opened by {gap:.3f} m"
+    notices = _new_notices(s, n0)
+    assert any(n.startswith("hand target clamped to the workspace") for n in notices)
+    assert any(n.startswith("protective stop: |F_H|") for n in notices), notices
+    assert np.all(np.isfinite(snap.qpos)) and float(np.abs(s.data.qvel).max()) < 50.0
+    s.submit(cmd.SetHandTarget.of(s.world.human_hand_pos()))
+    _assert_still_steps(s, 0.5)
+
+
+# ------------------------------------------------------------------------ safety
+def test_protective_stop_triggers_above_the_limit_and_releases_below_it() -> None:
+    """Closed loop, rigid object: a pull above 150 N stops the robot (it holds, the snapshot
+    says why); |F_H| between the release level (75 N) and the limit keeps it stopped; below
+    75 N for 1 s it releases, says so, and the robot follows a normal pull again."""
+    s = Session(SessionParams(object="rigid", controller="admittance"))
+    sp = s.safety.params
+    s.run(0.2)
+    n0 = s.notice_count
+    hand = s.world.human_hand_pos()
+    s.submit(cmd.SetHandTarget.of(hand + np.array([0.5, 0.0, 0.0])))  # 500 N/m: 250 N (limit)
+    t_stop = None
+    for _ in range(round(0.2 / s.control_dt_s)):
+        s.step()
+        if s.latest().safety_state == "protective_stop":
+            t_stop = s.latest().t_s
+            break
+    assert t_stop is not None, "no protective stop within 0.2 s"
+    snap = s.latest()
+    assert snap.f_h_norm > sp.max_force_n
+    assert snap.safety_reason.startswith("|F_H|") and "> 150.0 N" in snap.safety_reason
+    assert any(n.startswith("protective stop: |F_H|") for n in _new_notices(s, n0))
+    s.run(0.6)  # the stop ramps the command down (<= 0.5 s) and holds
+    base0, ee0 = s.latest().base_pose.copy(), s.latest().p_world_ee.copy()
+    for _ in range(round(0.5 / s.control_dt_s)):
+        s.step()
+        snap = s.latest()
+        assert snap.safety_state == "protective_stop" and not np.any(snap.qdot_cmd)
+        assert snap.f_h_norm > sp.max_force_n
+    assert np.linalg.norm(snap.base_pose[:2] - base0[:2]) < 2e-3
+    assert np.linalg.norm(snap.p_world_ee - ee0) < 5e-3
+    # Between release and trip level (hysteresis): stays stopped.
+    s.submit(cmd.SetHandTarget.of(s.world.human_hand_pos() + np.array([0.22, 0.0, 0.0])))
+    s.run(0.5)
+    forces = []
+    for _ in range(round(1.5 / s.control_dt_s)):
+        s.step()
+        forces.append(s.latest().f_h_norm)
+        assert s.latest().safety_state == "protective_stop"
+    assert sp.release_force_n < min(forces) and max(forces) < sp.max_force_n
+    # Let go: below 75 N for release_hold_s, then released.
+    n1 = s.notice_count
+    s.submit(cmd.SetHandTarget.of(s.world.human_hand_pos()))
+    t_below = None
+    for _ in range(round(3.0 / s.control_dt_s)):
+        s.step()
+        snap = s.latest()
+        if t_below is None and snap.f_h_norm < sp.release_force_n:
+            t_below = snap.t_s
+        if snap.safety_state not in ("protective_stop", "qp_failed"):
+            break
+    assert t_below is not None and snap.safety_state in ("ok", "clamped", "recovering")
+    assert snap.t_s - t_below >= sp.release_hold_s - s.control_dt_s - 1e-9  # 500 steps below
+    released = [n for n in _new_notices(s, n1) if n.startswith("protective stop released")]
+    assert released == [
+        "protective stop released (|F_H| below 75 N for 1 s); the robot moves again"
+    ]
+    s.run(0.5)
+    ee1 = s.latest().p_world_ee.copy()
+    s.submit(cmd.SetHandTarget.of(s.world.human_hand_pos() + np.array([0.05, 0.0, 0.0])))
+    s.run(1.0)
+    assert s.latest().safety_state in ("ok", "clamped")
+    assert s.latest().p_world_ee[0] - ee1[0] > 0.02  # it follows again

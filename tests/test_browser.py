@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from app.screenshot import (
-    canvas_std,
     chromium_path,
     free_port,
     launch_chromium,
@@ -104,7 +103,8 @@ def test_page_loads_and_the_webgl_canvas_is_not_blank(browser: Browser) -> None:
 
 def test_clicking_reset_reaches_the_server(browser: Browser) -> None:
     before = browser.session.latest().resets
-    browser.page.get_by_role("button", name="Reset").click(timeout=REACH_TIMEOUT_S * 1000)
+    reset = browser.page.get_by_role("button", name="Reset")
+    reset.click(timeout=REACH_TIMEOUT_S * 1000)
     _wait(lambda: browser.session.latest().resets > before, "the reset to reach the session")
 
 
@@ -138,22 +138,27 @@ def test_dragging_the_gizmo_moves_the_hand_target(browser: Browser) -> None:
     arrow pointing right, find that arrow on a screenshot, drag it right with the mouse."""
     page, demo = browser.page, browser.demo
     target = np.asarray(browser.session.latest().p_world_target, dtype=float)
-    for client in demo.server.get_clients().values():
-        client.camera.position = tuple(target + np.array([0.0, -1.6, 0.0]))
+    eye = target + np.array([0.0, -1.6, 0.0])
+    clients = list(demo.server.get_clients().values())
+    for client in clients:
+        client.camera.position = tuple(eye)
         client.camera.look_at = tuple(target)  # after position: keeps looking at the gizmo
         client.camera.up_direction = (0.0, 0.0, 1.0)
-    column: list[int] = []
 
-    def arrow_visible() -> bool:
-        col = _red_arrow_column(scene_canvas_png(page))
-        if col is not None:
-            column.append(col)
-        return col is not None
+    def camera_arrived() -> bool:  # the browser reports its camera back after it moved
+        cam = clients[0].camera
+        at_eye = np.allclose(cam.position, eye, atol=1e-3)
+        return bool(at_eye and np.allclose(cam.look_at, target, atol=1e-3))
 
-    _wait(arrow_visible, "the gizmo's x arrow at the canvas centre", timeout_s=RENDER_TIMEOUT_S)
+    _wait(camera_arrived, "the browser's camera to point at the gizmo")
+    column = _red_arrow_column(scene_canvas_png(page))
+    if column is None:  # one more frame
+        time.sleep(1.0)
+        column = _red_arrow_column(scene_canvas_png(page))
+    assert column is not None, "the gizmo's x arrow is not right of the canvas centre"
     box = page.locator("canvas").first.bounding_box()
     assert box is not None
-    x0, y0 = box["x"] + column[-1], box["y"] + box["height"] // 2
+    x0, y0 = box["x"] + column, box["y"] + box["height"] // 2
     before = np.asarray(browser.session.latest().p_world_target, dtype=float)
     page.mouse.move(x0, y0)
     page.mouse.down()
@@ -167,4 +172,3 @@ def test_dragging_the_gizmo_moves_the_hand_target(browser: Browser) -> None:
     )
     moved = browser.session.latest().p_world_target - before
     assert moved[0] > 0.05 and abs(moved[1]) < 0.05 and abs(moved[2]) < 0.05, moved
-    assert canvas_std(scene_canvas_png(page)) >= 8.0

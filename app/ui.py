@@ -980,6 +980,9 @@ class DemoUI:
             f"**safety** {safety}" + (" · **PAUSED**" if snap.paused else ""),
             f"t = {snap.t_s:.1f} s · {_ALPHA} = {snap.alpha:.2f} · |F_H| = {snap.f_h_norm:.1f} N",
         ]
+        auto = int(getattr(snap, "auto_resets", 0))
+        if auto:  # divergences and failed steps the session recovered from by itself
+            lines[1] += f" · ⚠ **auto-resets** {auto}"
         text = "  \n".join(lines)
         if self.status.content != text:
             self.status.content = text

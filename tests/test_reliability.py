@@ -9,18 +9,27 @@ full stack (:func:`app.demo.start_demo`).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 import pytest
+import viser
 
 from app import commands as cmd
+from app.demo import start_demo
 from app.runner import SessionRunner
+from app.screenshot import free_port
 from app.session import Session, SessionParams
 from app.snapshot import Snapshot
+from app.soak import ViserClient
+from app.ui import DemoUI
 
 
 def _fast(**kw: Any) -> SessionParams:
@@ -453,3 +462,267 @@ def test_protective_stop_triggers_above_the_limit_and_releases_below_it() -> Non
     s.run(1.0)
     assert s.latest().safety_state in ("ok", "clamped")
     assert s.latest().p_world_ee[0] - ee1[0] > 0.02  # it follows again
+
+
+# ------------------------------------------------------------------------ from the browser
+@dataclasses.dataclass
+class Rig:
+    """Session + real ViserServer + DemoUI; the test steps and renders (simulated time)."""
+
+    session: Session
+    server: viser.ViserServer
+    ui: DemoUI
+
+    @property
+    def port(self) -> int:
+        return int(self.server.get_port())
+
+    def client(self) -> ViserClient:
+        before = set(self.server.get_clients())
+        c = ViserClient(self.port)
+        _wait(lambda: bool(set(self.server.get_clients()) - before), what="client registered")
+        return c
+
+    def run(self, seconds: float) -> None:
+        """Step ``seconds`` of simulated time, rendering every 1/30 s."""
+        n = round(seconds / self.session.control_dt_s)
+        every = max(1, round(1 / 30 / self.session.control_dt_s))
+        for k in range(n):
+            self.session.step()
+            if k % every == 0:
+                self.ui.render_once()
+        self.ui.render_once()
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    session = Session(_fast())
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    ui = DemoUI(server, session)
+    try:
+        yield Rig(session, server, ui)
+    finally:
+        ui.close()
+        server.stop()
+
+
+def _arrived(rig: Rig, p: Any) -> bool:
+    return bool(np.array_equal(np.asarray(rig.ui.gizmo.position), np.asarray(p), equal_nan=True))
+
+
+def test_bad_gizmo_values_from_a_browser(rig: Rig) -> None:
+    """NaN, inf and 1e9 from a client's drag: rejected or clamped with a notice (shown to the
+    clients as a notification); the gizmo goes back to the session's target after the drag."""
+    client = rig.client()
+    s = rig.session
+    try:
+        client.drag(None, "start")
+        for bad, message in (
+            ((math.nan, 0.0, 1.0), "rejected SetHandTarget: hand target must be 3 finite"),
+            ((math.inf, 0.0, 0.0), "rejected SetHandTarget: hand target must be 3 finite"),
+            ((1e9, -1e9, 1e9), "hand target clamped to the workspace"),
+        ):
+            n0 = s.notice_count
+            client.drag(bad)
+            _wait(lambda bad=bad: _arrived(rig, bad), what="the drag update")
+            rig.run(0.05)
+            assert any(n.startswith(message) for n in _new_notices(s, n0)), message
+            _assert_still_steps(s, 0.05)
+        client.drag(None, "end")
+        _wait(lambda: any(m.get("type") == "NotificationShowMessage" and
+                          "rejected SetHandTarget" in str(m.get("props", {}).get("body"))
+                          for m in client.snapshot()), what="the notification")  # fmt: skip
+        target = s.latest().p_world_target
+
+        def gizmo_back() -> bool:
+            rig.run(0.01)
+            return bool(np.allclose(rig.ui.gizmo.position, s.latest().p_world_target, atol=3e-3))
+
+        _wait(gizmo_back, what="the gizmo back on the session's target")
+        assert np.all(np.isfinite(target)) and rig.ui.frame_errors == 0
+    finally:
+        client.close()
+
+
+SLIDER_EXTREMES = [
+    ("mass_slider", 0.0, "rejected SetAdmittance: mass_kg must be finite and in (0, inf)"),
+    ("damping_slider", 0.0, "rejected SetAdmittance: damping_ns_m must be finite and in"),
+    ("mass_slider", -1e9, "rejected SetAdmittance: mass_kg must be finite and in (0, inf)"),
+    ("window_slider", 0.0, "rejected SetReference: window_s must be in [0.004, 10] [s]"),
+    ("window_slider", 1e9, "rejected SetReference: window_s must be in (0, 10] [s]"),
+    ("eps_number", 0.0, "rejected SetReference: eps_m must be in (0, 1] [m]"),
+    ("eps_number", -1.0, "rejected SetReference: eps_m must be in (0, 1] [m]"),
+    ("k_trans_slider", 1e6, "rejected SetTrackingGain: tracking gains must be in (0, 500]"),
+    ("arm_stiffness_slider", 0.0, "rejected SetHumanArm: stiffness_n_m must be > 0"),
+    ("mocap_slider", 1e9, "rejected SetMocap: mocap rate_hz must be in [1, 2000] Hz"),
+    ("deformability_slider", math.nan, "rejected SetDeformability: deformability must be in"),
+]
+
+
+def test_slider_extremes_and_invalid_combinations_from_a_browser(rig: Rig) -> None:
+    """A client sets sliders far outside their ranges (viser does not clamp what a client
+    sends): every one is rejected with the valid range, the session keeps its old values and
+    steps; a valid value afterwards is taken."""
+    s, ui = rig.session, rig.ui
+    client = rig.client()
+    try:
+        params0 = (s.controller.params, s.wbc.params, s.world.human_params, s.mocap.params)
+        for name, value, message in SLIDER_EXTREMES:
+            handle = getattr(ui, name)
+            n0 = s.notice_count
+            client.set_gui(handle, value)
+            _wait(lambda h=handle, v=value: _same(h.value, v), what=f"{name} = {value}")
+            rig.run(0.02)
+            assert any(n.startswith(message) for n in _new_notices(s, n0)), (name, value)
+            assert (s.controller.params, s.wbc.params, s.world.human_params,
+                    s.mocap.params) == params0  # fmt: skip
+            default = {"mass_slider": 6.0, "damping_slider": 30.0, "window_slider": 0.25,
+                       "eps_number": 1e-4, "k_trans_slider": 1.0, "arm_stiffness_slider": 500.0,
+                       "mocap_slider": 60.0, "deformability_slider": 0.5}[name]  # fmt: skip
+            handle.value = default  # as the user puts it back (the panel does not snap back)
+            rig.run(0.02)
+        _assert_still_steps(s, 0.2)
+        client.set_gui(ui.mass_slider, 12.0)
+        _wait(lambda: ui.mass_slider.value == 12.0, what="a valid mass")
+        rig.run(0.02)
+        assert s.controller.params.admittance.mass_kg == (12.0, 12.0, 12.0)
+        assert rig.ui.frame_errors == 0
+    finally:
+        client.close()
+
+
+def _same(a: Any, b: Any) -> bool:
+    return bool(a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)))
+
+
+def test_ten_switches_per_second_from_a_browser(rig: Rig) -> None:
+    """Object and controller dropdowns flipped every 0.1 s by a client for 2 s: the UI
+    rebuilds the scene as needed, never fails a frame, and ends on the last choice."""
+    s, ui = rig.session, rig.ui
+    client = rig.client()
+    try:
+        for k in range(20):
+            obj = ("rope", "rigid", "partial")[k % 3]
+            ctrl = ("admittance", "aci")[k % 2]
+            client.set_gui(ui.object_dropdown, obj)
+            client.set_gui(ui.controller_dropdown, ctrl)
+            _wait(lambda o=obj, c=ctrl: (ui.object_dropdown.value, ui.controller_dropdown.value)
+                  == (o, c), what="the switch")  # fmt: skip
+            rig.run(0.1)
+        rig.run(0.5)
+        snap = s.latest()
+        assert (snap.object_name, snap.controller) == ("rigid", "aci")
+        assert snap.auto_resets == 0 and rig.ui.frame_errors == 0
+        assert rig.ui.renderer.model is s.model  # the scene shows the current model
+        _assert_still_steps(s, 0.1)
+    finally:
+        client.close()
+
+
+def test_switching_the_object_mid_drag(rig: Rig) -> None:
+    """A drag goes on across an object switch (partial-to-rope mass change: re-tare with the
+    robot held): the target keeps following the drag, the gizmo is never taken away from the
+    dragging client."""
+    s, ui = rig.session, rig.ui
+    client = rig.client()
+    try:
+        start = s.latest().p_world_target.copy()
+        client.drag(None, "start")
+        for k in range(1, 21):
+            p = start + np.array([0.01 * k, 0.005 * k, 0.0])
+            client.drag(p)
+            _wait(lambda p=p: _arrived(rig, p), what="the drag update")
+            if k == 10:
+                client.set_gui(ui.object_dropdown, "rope")  # lighter: re-tared, robot held
+                _wait(lambda: ui.object_dropdown.value == "rope", what="the switch")
+            rig.run(0.05)
+            assert np.allclose(s.latest().p_world_target, p, atol=1e-9), k
+            assert np.allclose(ui.gizmo.position, p, atol=1e-9)  # not yanked back
+        client.drag(None, "end")
+        rig.run(0.2)
+        snap = s.latest()
+        assert snap.object_name == "rope" and "F/T sensor tared" in snap.notices
+        assert ui.renderer.model is s.model and ui.frame_errors == 0
+        assert snap.auto_resets == 0
+    finally:
+        client.close()
+
+
+@pytest.mark.parametrize("how", ["close", "drop"])
+def test_a_client_leaving_mid_drag(rig: Rig, how: str) -> None:
+    """A client starts a drag and leaves (politely or by cutting the connection): the drag
+    lock is released, the gizmo follows the session again, the simulation goes on."""
+    s, ui = rig.session, rig.ui
+    client = rig.client()
+    start = s.latest().p_world_target.copy()
+    client.drag(None, "start")
+    p = start + np.array([0.05, 0.0, 0.0])
+    client.drag(p)
+    _wait(lambda: _arrived(rig, p), what="the drag update")
+    rig.run(0.05)
+    assert ui._dragging
+    getattr(client, how)()
+    _wait(lambda: not rig.server.get_clients(), what="the server to drop the client")
+    assert not ui._dragging
+    goal = start + np.array([0.0, 0.08, 0.0])
+    s.submit(cmd.SetHandTarget.of(goal))  # e.g. another client or a reset
+
+    def gizmo_follows() -> bool:
+        rig.run(0.01)
+        return bool(np.allclose(ui.gizmo.position, goal, atol=3e-3))
+
+    _wait(gizmo_follows, what="the gizmo to follow the session again")
+    _assert_still_steps(s, 0.1)
+    assert ui.frame_errors == 0
+
+
+def test_many_clients_at_once_on_the_running_demo() -> None:
+    """Twelve clients connect at once to the full stack (real-time loop, render thread): all
+    get the scene, the loop keeps stepping, and when they all leave the server is empty."""
+    demo = start_demo(host="127.0.0.1", port=free_port(), params=_fast())
+    clients: list[ViserClient] = []
+    try:
+        threads = [threading.Thread(target=lambda: clients.append(ViserClient(demo.port)))
+                   for _ in range(12)]  # fmt: skip
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30)
+        assert len(clients) == 12
+        _wait(lambda: len(demo.server.get_clients()) == 12, what="12 registered clients")
+        step0 = demo.session.latest().step
+
+        def all_updated() -> bool:
+            return all(
+                any(m.get("type") == "SceneNodeUpdateMessage" and str(m.get("name", ""))
+                    .startswith("/mj/") for m in c.snapshot()) for c in clients
+            )  # fmt: skip
+
+        _wait(all_updated, timeout_s=60, what="scene updates on every client")
+        _wait(lambda: demo.session.latest().step > step0 + 250, what="the loop to go on")
+        for c in clients[::2]:
+            c.close()
+        for c in clients[1::2]:
+            c.drop()
+        _wait(lambda: not demo.server.get_clients(), what="all clients gone")
+        step1 = demo.session.latest().step
+        _wait(lambda: demo.session.latest().step > step1 + 100, what="the loop to go on")
+        assert demo.runner.errors == 0 and demo.ui.frame_errors == 0 and demo.runner.running
+    finally:
+        for c in clients:
+            c.close()
+        demo.stop()
+
+
+def test_automatic_resets_are_counted_in_the_status_line(rig: Rig) -> None:
+    s, ui = rig.session, rig.ui
+    rig.run(0.1)
+    ui._last_status_wall = -math.inf
+    ui.render_once()
+    assert "auto-resets" not in ui.status.content
+    s.data.xfrc_applied[s.world.human.hand_body, :3] = (1e6, 0.0, 0.0)
+    rig.run(0.05)
+    ui._last_status_wall = -math.inf
+    ui.render_once()
+    assert "**auto-resets** 1" in ui.status.content
+    assert any(n.startswith("physics diverged") for n in s.latest().notices)

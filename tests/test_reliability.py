@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
 import threading
 import time
 from collections.abc import Iterator
@@ -28,7 +29,7 @@ from app.runner import SessionRunner
 from app.screenshot import free_port
 from app.session import Session, SessionParams
 from app.snapshot import Snapshot
-from app.soak import ViserClient
+from app.soak import ViserClient, listening_sockets
 from app.ui import DemoUI
 
 
@@ -726,3 +727,144 @@ def test_automatic_resets_are_counted_in_the_status_line(rig: Rig) -> None:
     ui.render_once()
     assert "**auto-resets** 1" in ui.status.content
     assert any(n.startswith("physics diverged") for n in s.latest().notices)
+
+
+# ------------------------------------------------------------------------ recordings
+def _tiny_tmpfs(tmp_path: Path) -> Iterator[Path]:
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
+                          capture_output=True, text=True)  # fmt: skip
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        yield mnt / "full.rrd"
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+@pytest.fixture
+def tiny_disk_file(tmp_path: Path) -> Iterator[Path]:
+    """A ``.rrd`` path on a 256 kB tmpfs (needs mount rights): full after ~2 s of recording."""
+    yield from _tiny_tmpfs(tmp_path)
+
+
+@pytest.fixture(params=["tmpfs", "dev_full"])
+def full_disk_file(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
+    """A ``.rrd`` path on a disk that fills up: a 256 kB tmpfs or a link to ``/dev/full``
+    (every write fails with ENOSPC, already the file's header)."""
+    if request.param == "tmpfs":
+        yield from _tiny_tmpfs(tmp_path)
+        return
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full")
+    link = tmp_path / "full.rrd"
+    link.symlink_to("/dev/full")
+    yield link
+
+
+def _record_on(session: Session, path: Path) -> tuple[Any, list[str], int]:
+    """Record ``path`` for 3 s of simulation; returns the telemetry, the errors (including a
+    refused start) and how many of them came before the telemetry was closed."""
+    from app.telemetry import Telemetry, TelemetryError, TelemetryParams
+
+    errors: list[str] = []
+    # min_free_mb = 0: only the real write failure can stop it (the free-space check is
+    # tested in tests/test_telemetry.py).
+    tel = Telemetry(session, TelemetryParams(file_period_s=0.1, min_free_mb=0.0),
+                    on_error=errors.append)  # fmt: skip
+    try:
+        assert tel.start_recording(path=path) == path
+    except TelemetryError as error:  # refused at once: also an error, the session goes on
+        errors.append(str(error))
+    session.run(3.0, on_step=tel.on_step)
+    before_close = len(errors)
+    tel.close()
+    return tel, errors, before_close
+
+
+def test_a_full_disk_gives_an_error_and_the_simulation_keeps_running(
+    full_disk_file: Path,
+) -> None:
+    """ENOSPC for real (no mock): at the start (/dev/full) or once the tmpfs is full; the
+    error names the file and says why; the simulation steps on."""
+    s = Session(_fast())
+    _, errors, _ = _record_on(s, full_disk_file)
+    _assert_still_steps(s, 0.2)
+    assert errors, "the failed recording was never reported"
+    assert str(full_disk_file) in errors[0]
+    if "No space left" not in errors[0]:
+        assert "File-writer thread shut down" in errors[0]  # rerun's words for it
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="app/telemetry.py learns that rerun's file writer died (ENOSPC) only at close: "
+    "rerun logs the error itself and keeps accepting data; a flush after each file send "
+    "raises 'File-writer thread shut down prematurely' at once (proposed to its owner)",
+)
+def test_a_disk_filling_up_is_reported_while_recording(tiny_disk_file: Path) -> None:
+    s = Session(_fast())
+    tel, _, before_close = _record_on(s, tiny_disk_file)
+    assert before_close >= 1 and not tel.recording
+
+
+def test_the_panel_takes_no_text_from_users(rig: Rig) -> None:
+    """Nothing in the panel is a free text field, so no path (recording or other) can come
+    from user text; recordings get generated names (``app.telemetry.recording_name``)."""
+    client = rig.client()
+    try:
+        _wait(lambda: client.count > 20, what="the initial GUI state")
+        time.sleep(0.3)
+        kinds = {str(m["type"]) for m in client.snapshot() if str(m["type"]).startswith("Gui")}
+    finally:
+        client.close()
+    assert "GuiSliderMessage" in kinds  # the panel is there
+    assert not {k for k in kinds if "Text" in k or "Upload" in k}, kinds
+
+
+# ------------------------------------------------------------------------ security
+def test_demo_binds_loopback_by_default() -> None:
+    """The listening sockets of a started demo (from /proc/net/tcp): 127.0.0.1 only."""
+    before = set(listening_sockets())
+    demo = start_demo(port=free_port(), params=_fast())
+    try:
+        new = set(listening_sockets()) - before
+        assert (("127.0.0.1", demo.port)) in new, new
+        assert all(ip in ("127.0.0.1", "::1") for ip, _ in new), new
+        assert demo.url.startswith("http://127.0.0.1:")
+    finally:
+        demo.stop()
+
+
+def test_binding_all_interfaces_prints_a_warning(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--host 0.0.0.0`` warns that anyone on the network can drive the simulation. (Checked
+    without opening the port: the session build is stubbed to stop right after the warning.)"""
+    import io
+
+    import app.cli
+    import app.demo
+
+    class _StopError(Exception):
+        pass
+
+    def no_session(*_a: Any, **_k: Any) -> Any:
+        raise _StopError
+
+    monkeypatch.setattr(app.demo, "Session", no_session)
+    out = io.StringIO()
+    with pytest.raises(_StopError):
+        start_demo(host="0.0.0.0", port=free_port(), out=out)
+    text = " ".join(out.getvalue().split())
+    assert "WARNING: binding '0.0.0.0'" in text and "drive the simulation" in text
+    out = io.StringIO()
+    with pytest.raises(_StopError):
+        start_demo(host="127.0.0.1", port=free_port(), out=out)
+    assert out.getvalue() == ""
+    # The CLI flag: ``cocarry demo --host 0.0.0.0``.
+    monkeypatch.setattr(app.demo, "run_demo", lambda **_k: 0)
+    assert app.cli.main(["demo", "--host", "0.0.0.0"]) == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "WARNING: binding 0.0.0.0" in err and "drive the simulation" in err

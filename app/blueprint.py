@@ -107,7 +107,9 @@ def _axis_plot(axis: str, time_ranges: list[rrb.VisibleTimeRange]) -> rrb.TimeSe
     visible = [i == k for i in range(len(AXES))]
     overrides: dict[EntityPathLike, Any] = {
         velocity_entity(v): SeriesLines(
-            names=[v] * len(AXES), colors=[VELOCITY_RGB[v]] * len(AXES), visible_series=visible
+            names=[f"{v} {a}" for a in AXES],  # distinct names: the legend keys on them
+            colors=[VELOCITY_RGB[v]] * len(AXES),
+            visible_series=visible,
         ).visualizer()
         for v in VELOCITIES
     }

@@ -530,10 +530,14 @@ class _Kinematics:
             half = np.where(spheres[:, None], size[:, [0, 0, 0]], size[:, :3])
             static = rra.Ellipsoids3D(half_sizes=half, colors=colours, fill_mode="solid")
         elif kind == "cylinders":
-            static = rra.Cylinders3D(lengths=2 * size[:, 1], radii=size[:, 0], colors=colours)
+            static = rra.Cylinders3D(
+                lengths=2 * size[:, 1], radii=size[:, 0], colors=colours, fill_mode="solid"
+            )
         else:
             half_len = size[:, 1].copy()
-            static = rra.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], colors=colours)
+            static = rra.Capsules3D(
+                lengths=2 * size[:, 1], radii=size[:, 0], colors=colours, fill_mode="solid"
+            )
         return _ShapeGroup(entity, kind, geoms, half_len, static)
 
     def frame_columns(self, snaps: Sequence[Snapshot], cols: _Columns) -> None:
@@ -845,6 +849,7 @@ class Telemetry:
         rec.log(bp.RTF, rra.SeriesLines(names=["RTF"]), static=True)
         if self._kinematics(self._snap) is not None:
             self._send_shapes(rec)
+        rec.log(bp.OBJECT, rra.Capsules3D.from_fields(fill_mode="solid"), static=True)
         rec.log(
             bp.F_H_ARROW, rra.Arrows3D.from_fields(colors=[_FORCE_RGB], radii=[0.012]),
             static=True,

@@ -447,6 +447,9 @@ class _RenderStats:
     stamps: collections.deque[float] = dataclasses.field(
         default_factory=lambda: collections.deque(maxlen=300)
     )
+    cpu_s: collections.deque[float] = dataclasses.field(
+        default_factory=lambda: collections.deque(maxlen=300)
+    )
 
 
 def _xyz(p: Any) -> tuple[float, float, float]:
@@ -821,7 +824,7 @@ class DemoUI:
         period = 1.0 / self.render_hz
         next_t = time.perf_counter()
         while not self._stop.is_set():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 self.render_once()
             except Exception:  # keep rendering; the next snapshot may be fine
@@ -831,6 +834,7 @@ class DemoUI:
             t1 = time.perf_counter()
             self.stats.frames += 1
             self.stats.costs_s.append(t1 - t0)
+            self.stats.cpu_s.append(time.thread_time() - c0)
             self.stats.stamps.append(t1)
             next_t += period
             if next_t < t1 - period:  # far behind: do not try to catch up
@@ -838,7 +842,12 @@ class DemoUI:
             self._stop.wait(max(0.0, next_t - time.perf_counter()))
 
     def render_stats(self) -> dict[str, float]:
-        """Measured render rate [Hz] and cost per frame [ms] (mean, p95) over the last frames."""
+        """Render rate [Hz] and cost per frame over the last 300 frames.
+
+        ``cost_*_ms`` is wall time per frame (includes waiting for the session's lock, the
+        GIL and the CPU); ``cpu_mean_ms`` is the render thread's own CPU time per frame.
+        """
+        cpu = np.asarray(self.stats.cpu_s, dtype=float)
         costs = np.asarray(self.stats.costs_s, dtype=float)
         stamps = np.asarray(self.stats.stamps, dtype=float)
         rate = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 2 else 0.0
@@ -847,6 +856,7 @@ class DemoUI:
             "rate_hz": float(rate),
             "cost_mean_ms": float(costs.mean() * 1e3) if costs.size else 0.0,
             "cost_p95_ms": float(np.percentile(costs, 95) * 1e3) if costs.size else 0.0,
+            "cpu_mean_ms": float(cpu.mean() * 1e3) if cpu.size else 0.0,
         }
 
     def render_once(self) -> None:

@@ -121,7 +121,11 @@ class SessionRunner:
             lag = now - target
             if lag < 0:
                 time.sleep(-lag)
-            elif lag > dt / speed:
+            else:
+                # Behind schedule: still yield, or readers waiting for the session's lock
+                # (the UI's latest()) starve exactly when they should show the slowdown.
+                time.sleep(0)
+            if lag > dt / speed:
                 self.deadline_misses += 1
                 if lag > 0.25:  # far behind: drop the backlog instead of racing to catch up
                     wall_start, sim_elapsed = now, 0.0

@@ -80,6 +80,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -131,12 +132,15 @@ __all__ = [
     "StudyReport",
     "StudyView",
     "attach_study",
+    "blind_text",
     "make_schedule",
     "parse_questionnaire",
     "read_rows",
     "study_summary",
     "validate_participant_id",
 ]
+
+_LOG = logging.getLogger(__name__)
 
 ID_PATTERN = r"P\d{2,3}"
 """Anonymous participant IDs: ``P`` and 2-3 digits (``P01``, ``P123``), case-insensitive."""
@@ -396,6 +400,17 @@ class StudyModeParams:
     def start_zone(self) -> float:
         """Start-zone radius [m] (``start_zone_m`` or a quarter of the scaled band)."""
         return self.start_zone_m if self.start_zone_m is not None else self.scaled_path.band_m / 4
+
+
+_NAMES_RE = re.compile(
+    "(?<![a-z])(" + "|".join(sorted(CONTROLLER_NAMES, key=len, reverse=True)) + ")(?![a-z])",
+    re.IGNORECASE,
+)  # whole words only: "facing" keeps its "aci"
+
+
+def blind_text(text: str, labels: Mapping[str, str]) -> str:
+    """``text`` with every controller name replaced by its blind label (``?`` if unknown)."""
+    return _NAMES_RE.sub(lambda m: labels.get(m.group(0).lower(), "?"), text)
 
 
 # ------------------------------------------------------------------------------ participants
@@ -838,7 +853,8 @@ class _Recorder:
             self.telemetry.flush()  # drop the rows between two runs (no output is open)
             return self.telemetry.start_recording(path=path)
         except Exception as error:  # rerun missing, disk full: the study goes on without
-            self.error = f"no recording ({type(error).__name__}: {error})"
+            _LOG.warning("study: no recording %s: %s", path, error)
+            self.error = f"no recording for this run ({type(error).__name__}; see the log)"
             return None
 
     def pump(self, t_s: float) -> None:
@@ -851,7 +867,8 @@ class _Recorder:
             try:
                 self.telemetry.stop_recording()
             except Exception as error:
-                self.error = f"recording not closed cleanly ({error})"
+                _LOG.warning("study: recording not closed cleanly: %s", error)
+                self.error = "the last recording was not closed cleanly (see the log)"
 
     def close(self) -> None:
         if self.telemetry is not None:
@@ -1324,7 +1341,7 @@ class StudyMode:
                 tilted=bool(tilted),
                 elapsed_s=float(elapsed) if math.isfinite(elapsed) else 0.0,
                 message=self._message(st, label, done, interval, bool(tilted)),
-                error=self.error,
+                error=blind_text(self.error, self.labels),
                 waypoints=tuple((float(a), float(b), float(c)) for a, b, c in self._waypoints),
                 segment=prog.index if prog is not None and prog.started else -1,
                 next_corner=(
@@ -1374,7 +1391,7 @@ class StudyMode:
             text = f"Participant **{self.participant}** has finished. Thank you!"
         if self.info:
             text += f"  \n_{self.info}_"
-        return text
+        return blind_text(text, self.labels)
 
 
 def attach_study(
@@ -1671,6 +1688,7 @@ class StudyDryRun:
 
     directory: tyro.conf.Positional[Path]
     participants: tuple[str, ...] = ("P01", "P02")
+    """Anonymous IDs of the scripted participants (the k-th is virtual subject k)."""
     study: StudyModeParams = dataclasses.field(default_factory=StudyModeParams)
     settle_s: float = 5.0
     """Session settling before each tare [s] (shorter for quick rehearsals)."""

@@ -28,7 +28,6 @@ import dataclasses
 import logging
 import math
 import os
-import re
 import sys
 import threading
 from collections.abc import Callable, Mapping
@@ -52,8 +51,8 @@ from app.study_mode import (
     StudyMode,
     StudyModeParams,
     StudyView,
+    blind_text,
 )
-from controllers.aci import CONTROLLER_NAMES
 
 __all__ = [
     "BLIND_OPTION",
@@ -119,12 +118,6 @@ _HIDDEN_HANDLES = (
     "force_plot",
 )
 _KEPT_FOLDERS = ("Simulation",)  # its Pause button stays; the rest of it is hidden
-_NAMES_RE = re.compile("|".join(sorted(CONTROLLER_NAMES, key=len, reverse=True)), re.IGNORECASE)
-
-
-def blind_text(text: str, labels: Mapping[str, str]) -> str:
-    """``text`` with every controller name replaced by its blind label (``?`` if unknown)."""
-    return _NAMES_RE.sub(lambda m: labels.get(m.group(0).lower(), "?"), text)
 
 
 def blind_snapshot(snap: Snapshot, labels: Mapping[str, str]) -> Snapshot:

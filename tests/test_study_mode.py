@@ -469,6 +469,8 @@ def test_blind_labels_never_reveal_the_controller_in_the_ui(ui_run: UIRun) -> No
     assert "robot **A**" in joined and "robot **B**" in joined
     assert not NAMES.search(joined)
     assert blind_text("controller: aci", {"aci": "B"}) == "controller: B"
+    assert blind_text("ADMITTANCE, facing", {"admittance": "A"}) == "A, facing"
+    assert blind_text("controller aci", {}) == "controller ?"
 
 
 def test_report_summarises_the_study_like_cocarry_study(ui_run: UIRun, tmp_path: Path) -> None:

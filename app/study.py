@@ -1,8 +1,13 @@
 """The paper's study with virtual humans: subjects × controllers × repetitions (× objects).
 
-Each trial is :func:`app.experiment.run_trial` with the trial seed = the repetition (so both
-controllers and every object meet the same person doing the same thing: a paired design,
-the order does not matter since virtual humans do not learn). Trials run in parallel
+Each trial is :func:`app.experiment.run_trial`. As in the paper, every subject performs its
+``controllers × reps`` trials in a randomized order (:func:`trial_seeds`, seeded per
+subject), and a trial's seed is its place in that order: each trial is an independent
+execution (the subject's speed and reaction jitter afresh), as a person never repeats a
+movement exactly. The order itself has no effect (virtual humans do not learn). With
+``paired_seeds`` the seed is the repetition instead, so both controllers meet exactly the
+same execution (common random numbers: a sign test then flags even tiny systematic
+differences). Every object uses the same seeds. Trials run in parallel
 processes (``concurrent.futures.ProcessPoolExecutor`` with ``spawn``, default all cores) or
 on a Ray cluster (``backend="ray"``; Ray is the optional extra ``cocarry[ray]``).
 
@@ -65,6 +70,7 @@ __all__ = [
     "run_spec",
     "sign_test",
     "summarize",
+    "trial_seeds",
 ]
 
 BACKENDS = ("local", "ray")
@@ -91,6 +97,7 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     "controller",
     "subject",
     "rep",
+    "seed",
     "valid",
     "completion_time_s",
     "alignment_m",
@@ -119,6 +126,7 @@ class TrialSpec:
     controller: str
     subject: int
     rep: int
+    seed: int
     path: PathParams
     behaviour: HumanBehaviour
     population_seed: int = 0
@@ -138,13 +146,14 @@ def run_spec(spec: TrialSpec) -> dict[str, Any]:
         "controller": spec.controller,
         "subject": spec.subject,
         "rep": spec.rep,
+        "seed": spec.seed,
     }
     try:
         result = run_trial(
             spec.object,
             spec.controller,
             spec.subject,
-            seed=spec.rep,
+            seed=spec.seed,
             path=spec.path,
             behaviour=spec.behaviour,
             population_seed=spec.population_seed,
@@ -178,6 +187,18 @@ def run_spec(spec: TrialSpec) -> dict[str, Any]:
     for f in _SUBJECT_FIELDS:
         row[f"subject_{f}"] = getattr(result.subject, f)
     return row
+
+
+def trial_seeds(
+    subject: int, controllers: Sequence[str], reps: int, population_seed: int = 0
+) -> dict[tuple[str, int], int]:
+    """Seeds of a subject's trials: their places in a randomized order of (controller, rep).
+
+    The order is ``numpy.random.default_rng([population_seed, subject, 2]).permutation``.
+    """
+    pairs = [(c, r) for c in controllers for r in range(reps)]
+    order = np.random.default_rng([int(population_seed), int(subject), 2]).permutation(len(pairs))
+    return {pairs[int(i)]: place for place, i in enumerate(order)}
 
 
 # ------------------------------------------------------------------------------ statistics
@@ -372,7 +393,8 @@ def write_figures(summary: dict[str, Any], out: Path) -> list[Path]:
         ax_f.set_xticks(x, [f"{i + 1}\n{n}" for i, n in enumerate(INTERVAL_NAMES)])
         ax_f.set_ylabel("mean |F_H| [N]")
         ax_f.set_title("(b) force amplitude at the end-effector")
-        ax_f.legend(frameon=False)
+        ax_f.set_ylim(0, ax_f.get_ylim()[1] * 1.2)
+        ax_f.legend(frameon=False, loc="upper left", ncols=len(ctrls))
         fig.tight_layout()
         p5 = out / f"fig5_{obj}.png"
         fig.savefig(p5, dpi=120)
@@ -503,6 +525,9 @@ class Study:
     """Scale of the path (depth, side, band); < 1 for a quick study."""
     trial_files: bool = False
     """Also write each trial's metrics.json, timeseries.csv and human.csv."""
+    paired_seeds: bool = False
+    """Seed = repetition for every controller (common random numbers) instead of each
+    trial's place in the subject's randomized order."""
     path: PathParams = dataclasses.field(default_factory=PathParams)
     behaviour: HumanBehaviour = dataclasses.field(default_factory=HumanBehaviour)
 
@@ -533,11 +558,18 @@ class Study:
         """Every trial, rep-major (early results cover every subject)."""
         path = self.path.scaled(self.scale)
         out = []
+        seeds = {
+            k: trial_seeds(k, self.controllers, self.reps, self.population_seed)
+            for k in range(1, self.subjects + 1)
+        }
         for rep in range(self.reps):
             for k in range(1, self.subjects + 1):
                 for obj in self.objects:
                     for c in self.controllers:
-                        spec = TrialSpec(obj, c, k, rep, path, self.behaviour, self.population_seed)
+                        seed = rep if self.paired_seeds else seeds[k][(c, rep)]
+                        spec = TrialSpec(
+                            obj, c, k, rep, seed, path, self.behaviour, self.population_seed
+                        )
                         if self.trial_files:
                             folder = self.out / "trials" / spec.label
                             spec = dataclasses.replace(spec, trial_dir=str(folder))
@@ -584,6 +616,7 @@ class Study:
             path=dataclasses.asdict(self.path.scaled(self.scale)),
             behaviour=dataclasses.asdict(self.behaviour),
             population_seed=self.population_seed,
+            paired_seeds=self.paired_seeds,
         )
         (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
         text = summary_markdown(summary) + f"\nWall time {wall / 60:.1f} min ({where}).\n"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from app.experiment import INTERVAL_NAMES, HumanBehaviour
-from app.study import METRICS, TRIAL_COLUMNS, Study, sign_test, summarize
+from app.study import METRICS, TRIAL_COLUMNS, Study, sign_test, summarize, trial_seeds
 
 
 def test_sign_test_is_the_exact_binomial_test() -> None:
@@ -24,6 +24,17 @@ def test_sign_test_is_the_exact_binomial_test() -> None:
     assert (r["n_lower"], r["n_higher"], r["n_ties"]) == (2, 1, 1)
     assert r["p"] == pytest.approx(1.0)
     assert sign_test([1.0, math.nan], [1.0, 2.0])["p"] == 1.0  # only a tie remains
+
+
+def test_each_subject_runs_its_trials_in_a_seeded_random_order() -> None:
+    seeds = trial_seeds(3, ("aci", "admittance"), 5)
+    assert sorted(seeds.values()) == list(range(10))  # one seed per trial, its place
+    assert seeds == trial_seeds(3, ("aci", "admittance"), 5)
+    assert seeds != trial_seeds(4, ("aci", "admittance"), 5)
+    specs = Study(subjects=2, reps=2).specs()
+    assert len(specs) == 8 and len({(s.subject, s.seed) for s in specs}) == 8
+    paired = Study(subjects=2, reps=2, paired_seeds=True).specs()
+    assert all(s.seed == s.rep for s in paired)
 
 
 def _row(controller: str, subject: int, rep: int, value: float) -> dict[str, object]:

@@ -512,7 +512,7 @@ class Study:
     subjects: int = 12
     """Number of virtual subjects (ids 1..N)."""
     reps: int = 5
-    """Repetitions per subject and controller (trial seeds 0..reps-1)."""
+    """Repetitions per subject and controller."""
     workers: int = 0
     """Parallel processes for the local backend; 0: all cores."""
     backend: str = "local"

@@ -648,3 +648,32 @@ def test_append_only_rows_survive_a_torn_line(tmp_path: Path) -> None:
     other.write_text("a,b\n1,2\n")
     with pytest.raises(Exception, match="other columns"):
         read_rows(other, QUESTIONNAIRE_COLUMNS)
+
+
+def test_attach_study_on_a_running_demo_blinds_it_and_close_restores_it(tmp_path: Path) -> None:
+    from app.demo import start_demo
+    from app.study_mode import attach_study
+    from app.study_ui import BlindSession
+
+    demo = start_demo(host="127.0.0.1", port=free_port(), params=SESSION)
+    try:
+        ui = demo.ui
+        options = tuple(ui.controller_dropdown.options)
+        panel = attach_study(demo, tmp_path, PARAMS)
+        try:
+            assert isinstance(ui.session, BlindSession)
+            assert tuple(ui.controller_dropdown.options) == (BLIND_OPTION,)
+            assert not ui.controller_dropdown.visible and not ui.status.visible
+            ui.session.submit(cmd.SetController("admittance"))  # the demo panel cannot switch
+            panel.id_text.value = "P03"
+            panel.begin_button.value = True
+            _wait(lambda: panel.study.state == "rules")  # the panel's own thread refreshes
+            _wait(lambda: panel.rules_md.visible)
+            assert demo.session.latest().controller == "aci"
+        finally:
+            panel.close()
+        assert ui.session is demo.session
+        assert tuple(ui.controller_dropdown.options) == options
+        assert ui.controller_dropdown.visible and ui.status.visible
+    finally:
+        demo.stop()

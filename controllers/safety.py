@@ -176,6 +176,7 @@ class SafetyMonitor:
         p = self._params
         self._qmax = np.array(p.max_joint_speed_rad_s, dtype=float)
         self._amax = np.array(p.stop_decel_joint_rad_s2, dtype=float)
+        self._qmax_list = [float(v) for v in p.max_joint_speed_rad_s]
 
     @property
     def params(self) -> SafetyParams:
@@ -214,24 +215,33 @@ class SafetyMonitor:
         self._clear_s = 0.0
 
     # ------------------------------------------------------------------ helpers
-    def _clamp(self, cmd: np.ndarray) -> tuple[np.ndarray, str]:
-        """Uniformly scaled command within all speed limits, and why it was scaled."""
+    def _clamp(self, cmd: np.ndarray, c: list[float] | None = None) -> tuple[np.ndarray, str]:
+        """Uniformly scaled command within all speed limits, and why it was scaled.
+
+        ``c`` is ``cmd.tolist()`` when the caller has it (the scalar work runs on floats).
+        """
         p = self._params
+        if c is None:
+            c = cmd.tolist()
         s = 1.0
         why = ""
-        vb = math.hypot(cmd[0], cmd[1])
+        vb = math.hypot(c[0], c[1])
         if vb > p.max_base_speed_m_s:
             s = p.max_base_speed_m_s / vb
             why = f"base speed {vb:.3g} m/s > {p.max_base_speed_m_s:.3g} m/s"
-        wb = abs(cmd[2])
+        wb = abs(c[2])
         if wb * s > p.max_base_yaw_rate_rad_s:
             s = p.max_base_yaw_rate_rad_s / wb
             why = f"base yaw rate {wb:.3g} rad/s > {p.max_base_yaw_rate_rad_s:.3g} rad/s"
-        ratio = np.abs(cmd[3:]) / self._qmax
-        j = int(np.argmax(ratio))
-        if ratio[j] * s > 1.0:
-            s = 1.0 / float(ratio[j])
-            why = f"arm joint {j + 1} speed {abs(cmd[3 + j]):.3g} rad/s > {self._qmax[j]:.4g}"
+        # The largest |q̇_j| / q̇_max,j (the first one on a tie, as argmax).
+        j, r_max = 0, -1.0
+        for i, (v, vmax) in enumerate(zip(c[3:], self._qmax_list, strict=True)):
+            r = abs(v) / vmax
+            if r > r_max:
+                j, r_max = i, r
+        if r_max * s > 1.0:
+            s = 1.0 / r_max
+            why = f"arm joint {j + 1} speed {abs(c[3 + j]):.3g} rad/s > {self._qmax[j]:.4g}"
         if s < 1.0:
             return cmd * s, f"{why}: command scaled by {s:.3f}"
         return cmd, ""
@@ -284,7 +294,10 @@ class SafetyMonitor:
             raise ValueError(f"qdot_cmd must have shape (9,), got {cmd.shape}")
         p = self._params
         force = float(force_norm_n)
-        cmd_ok = bool(np.all(np.isfinite(cmd)))
+        c = cmd.tolist()
+        # A sum of floats is finite iff all are (short of an overflow past 1e308: not a sane
+        # command either).
+        cmd_ok = math.isfinite(sum(c))
 
         trip: SafetyState | None = None
         if not math.isfinite(force):
@@ -315,7 +328,7 @@ class SafetyMonitor:
             self._state = "recovering"
             self._reason = f"released after {self._clear_s:.2f} s below {p.release_force_n} N"
 
-        target, clamp_why = self._clamp(cmd)
+        target, clamp_why = self._clamp(cmd, c)
         if self._state == "recovering":
             if not self._approach(target, dt):
                 return SafetyOutput(self._out.copy(), "recovering", self._reason)

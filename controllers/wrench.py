@@ -361,6 +361,14 @@ class WrenchPipeline:
         Returns:
             F_H, the human's force in the world frame [N], Shape (3,) (a new array).
         """
+        if (
+            tau_site is None
+            and type(f_site) is np.ndarray
+            and type(R_world_site) is np.ndarray
+            and f_site.shape == (3,)
+            and R_world_site.size == 9
+        ):
+            return self._update_force(f_site, R_world_site)
         a = self._a
         raw = self._compensated(f_site, R_world_site, self._tmp)
         np.subtract(self._f0, raw, out=raw)  # -(R f + m g - F_0)
@@ -376,3 +384,31 @@ class WrenchPipeline:
             self._t_filt += raw_t
             apply_deadband(self._t_filt, self._params.torque_deadband_nm, out=self._t_out)
         return self._f_out.copy()
+
+    def _update_force(self, f_site: np.ndarray, R_world_site: np.ndarray) -> np.ndarray:
+        """:meth:`update` without a torque, on Python floats (the per-step case: a dozen numpy
+        calls on 3-vectors cost more than the arithmetic). Same operations, same order."""
+        fx, fy, fz = f_site.tolist()
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_world_site.ravel().tolist()
+        b0, b1, b2 = self._f0.tolist()
+        y0, y1, y2 = self._f_filt.tolist()
+        a = self._a
+        # -(R f + m g - F_0), then the low-pass y += a (x - y).
+        x0 = b0 - (r0 * fx + r1 * fy + r2 * fz)
+        x1 = b1 - (r3 * fx + r4 * fy + r5 * fz)
+        x2 = b2 - ((r6 * fx + r7 * fy + r8 * fz) - self._params.hand_mass_kg * GRAVITY_M_S2)
+        y0 += (x0 - y0) * a
+        y1 += (x1 - y1) * a
+        y2 += (x2 - y2) * a
+        filt = self._f_filt
+        filt[0], filt[1], filt[2] = y0, y1, y2
+        # Norm dead-band (apply_deadband).
+        norm = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+        deadband = self._params.deadband_n
+        if norm <= deadband:
+            out = (0.0, 0.0, 0.0)
+        else:
+            g = (norm - deadband) / norm
+            out = (y0 * g, y1 * g, y2 * g)
+        self._f_out[:] = out
+        return np.array(out)

@@ -296,9 +296,9 @@ class CollaborativeController:
         if not self._ready:
             raise RuntimeError("call reset(p_world_ee, quat_wxyz_ee) once the grasp is established")
         dt_k = self._dt if dt is None else float(dt)
-        v_adm = self._adm.update(F_H, dt_k)
-        va = v_adm.tolist()
-        vh = np.asarray(v_h, dtype=float).tolist()
+        f = F_H.tolist() if type(F_H) is np.ndarray else np.asarray(F_H, dtype=float).tolist()
+        va = self._adm.update_list(f, dt_k)
+        vh = v_h.tolist() if type(v_h) is np.ndarray else np.asarray(v_h, dtype=float).tolist()
         gen = self._gen
         alpha_est = gen.estimate_alpha(va, vh, dt_k)
         alpha = self._alpha_target(alpha_est)
@@ -315,7 +315,7 @@ class CollaborativeController:
         return Reference(
             alpha,
             alpha_est,
-            v_adm,
+            np.array(va),
             np.array(vh),
             np.array(v_d),
             gen.p_world_d,

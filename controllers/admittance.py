@@ -101,6 +101,7 @@ class Admittance:
         one_minus_a = -np.expm1(-d * dt / m)
         self._a[:] = 1.0 - one_minus_a
         self._b[:] = one_minus_a / d
+        self._ab = list(zip(self._a.tolist(), self._b.tolist(), strict=True))
         self._coef_dt = dt
 
     @property
@@ -157,8 +158,26 @@ class Admittance:
             if not (math.isfinite(dt_k) and dt_k > 0.0):
                 raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt_k}")
             self._coefficients(float(dt_k))
+        if type(F_H) is np.ndarray and F_H.shape == (3,):
+            return np.array(self.update_list(F_H.tolist(), dt_k))
         v = self._v
         v *= self._a
         np.multiply(self._b, F_H, out=self._tmp)
         v += self._tmp
         return v.copy()
+
+    def update_list(self, F_H: list[float], dt: float | None = None) -> list[float]:
+        """:meth:`update` on Python floats: ``F_H`` a list of 3 floats [N]; returns v_adm as a
+        new list [m/s] (the same arithmetic, without numpy calls on 3-vectors)."""
+        dt_k = self._dt if dt is None else dt
+        if dt_k != self._coef_dt:
+            if not (math.isfinite(dt_k) and dt_k > 0.0):
+                raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt_k}")
+            self._coefficients(float(dt_k))
+        (a0, b0), (a1, b1), (a2, b2) = self._ab
+        v0, v1, v2 = self._v.tolist()
+        f0, f1, f2 = F_H
+        out = [v0 * a0 + b0 * f0, v1 * a1 + b1 * f1, v2 * a2 + b2 * f2]
+        v = self._v
+        v[0], v[1], v[2] = out
+        return out

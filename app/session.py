@@ -55,6 +55,47 @@ _SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 
 _STOP_STATES = ("protective_stop", "qp_failed")
 
 
+_ZERO9 = np.zeros(9)
+_RECORD_LAYOUT = (
+    ("step", 1), ("t", 1), ("alpha", 1), ("f_x", 3), ("v_adm_x", 3), ("v_h_x", 3), ("v_d_x", 3),
+    ("x_d_x", 3), ("x_ee_x", 3), ("base_x", 3), ("hand_x", 3), ("target_x", 3),
+    ("human_f_x", 3), ("marker_robot_x", 3), ("marker_human_x", 3), ("qp_ok", 1),
+    ("safety", 1), ("qdot_0", 9),
+)  # fmt: skip
+"""The order in which :meth:`Session._record` concatenates a row (first channel, size)."""
+
+
+def _check_record_layout() -> None:
+    offset = 0
+    for name, size in _RECORD_LAYOUT:
+        if COLUMN[name] != offset:
+            raise RuntimeError(f"Session._record writes {name!r} at {offset}, the log has it at "
+                               f"{COLUMN[name]}: update _RECORD_LAYOUT and _record")  # fmt: skip
+        offset += size
+    if offset != len(COLUMN):
+        raise RuntimeError(f"Session._record writes {offset} channels, the log has {len(COLUMN)}")
+
+
+_check_record_layout()
+
+
+def _index(adr: np.ndarray) -> slice | np.ndarray:
+    """``adr`` as a slice when it is a contiguous ascending run (a slice gives a view and
+    indexes ≈ 5x faster than the index array), else the array itself."""
+    a = np.asarray(adr, dtype=int)
+    if a.size and np.array_equal(a, np.arange(a[0], a[0] + a.size)):
+        return slice(int(a[0]), int(a[0]) + a.size)
+    return a
+
+
+def _view(base: np.ndarray, adr: np.ndarray, what: str) -> np.ndarray:
+    """A live view ``base[adr]``; ``adr`` must be a contiguous run (fancy indexing copies)."""
+    index = _index(adr)
+    if not isinstance(index, slice):
+        raise ValueError(f"{what} must be contiguous in the world model, got {list(adr)}")
+    return base[index]
+
+
 @dataclasses.dataclass(frozen=True)
 class WorkspaceBox:
     """Where the human hand target may go (world frame) [m]; targets outside are clamped."""
@@ -219,6 +260,34 @@ class Session:
         # (≈ 250 µs per step here); reading ``.number`` of a cached one costs ≈ 0.2 µs.
         self._warn_stats = [self.data.warning[i] for i in range(len(self.data.warning))]
         self._warn0 = self._warning_counts()
+        self._bind_step_views()
+
+    def _bind_step_views(self) -> None:
+        """Views into ``data`` and index slices for the per-step code (rebuilt with the world).
+
+        ``data.qpos`` & co. build a new array per access and fancy indexing copies, each
+        ≈ 0.2-1 µs; the step reads a dozen of them, so it keeps views of the data's memory.
+        """
+        d, ids, human = self.data, self.ids, self.world.human
+        self._v_qpos, self._v_qvel, self._v_ctrl = d.qpos, d.qvel, d.ctrl
+        self._v_robot_q = _view(d.qpos, ids.robot_qpos_adr, "the robot's qpos")
+        self._v_base_q = self._v_robot_q[:3]
+        self._v_arm_q = self._v_robot_q[3:]
+        self._i_base_act = _index(self._robot_act[:3])
+        self._i_arm_act = _index(self._robot_act[3:])
+        a = ids.ft_force_adr
+        self._v_ft_force = d.sensordata[a : a + 3]
+        self._v_R_world_ft = d.site_xmat[ids.site_ft]
+        self._v_hand = _view(d.qpos, human.qpos_adr, "the human hand's qpos")
+        self._v_target = _view(d.ctrl, human.actuators, "the human arm's actuators")
+        self._v_arm_force = _view(d.actuator_force, human.actuators, "the human arm's actuators")
+        self._v_x_ee = d.site_xpos[ids.site_ee]
+        self._v_marker_robot = d.site_xpos[ids.site_marker_robot]
+        self._v_marker_human = d.site_xpos[ids.site_marker_human]
+        self._arm_lo = self._arm_range[:, 0].copy()
+        self._arm_hi = self._arm_range[:, 1].copy()
+        self._servo_kv_kp = self.servo.kv / self.servo.kp
+        self._abs_qvel = np.zeros(self.model.nv)
 
     def reset(self, count: bool = True) -> None:
         """Home state, object re-grasped, settled and tared; controllers restarted.
@@ -490,8 +559,8 @@ class Session:
         d = self.data
         dt = self.control_dt_s
         t = d.time
-        f_h = self.wrench.update(self._ft_force(), self._R_world_ft())
-        _, v_h = self.mocap.update(t, self.world.human_hand_pos())
+        f_h = self.wrench.update(self._v_ft_force, self._v_R_world_ft)
+        _, v_h = self.mocap.update(t, self._v_hand)
         self._f_h = f_h
         if self._hold_until_t >= 0.0:
             # Runtime tare: hold still, collect samples, then restart from the held pose.
@@ -511,10 +580,10 @@ class Session:
             return
         ref = self.controller.update(f_h, v_h, dt)
         self._ref = ref
-        q = d.qpos[self._robot_qadr]
+        q = self._v_robot_q
         result = self.wbc.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
         self._qp_ok = bool(result.ok)
-        out = self.safety.filter(result.qdot, float(np.linalg.norm(f_h)), self._qp_ok, dt)
+        out = self.safety.filter(result.qdot, math.hypot(*f_h.tolist()), self._qp_ok, dt)
         self._qdot = out.qdot
         state = str(out.state)
         if state != self._safety_state and state in _STOP_STATES:
@@ -532,26 +601,31 @@ class Session:
             self.controller.reset(p_ee, self.controller.quat_wxyz_d)
             del quat_ee
         qdot = self._qdot
-        d.ctrl[self._robot_act[:3]] = qdot[:3]
-        q_arm = d.qpos[self._arm_qadr]
-        q_des = self._q_des + qdot[3:] * dt
+        ctrl = self._v_ctrl
+        ctrl[self._i_base_act] = qdot[:3]
+        q_arm = self._v_arm_q
+        qdot_arm = qdot[3:]
+        q_des = self._q_des + qdot_arm * dt
         # Anti wind-up: the set-point never runs away from the joint by more than 0.1 rad.
-        np.clip(q_des, q_arm - 0.1, q_arm + 0.1, out=q_des)
-        np.clip(q_des, self._arm_range[:, 0], self._arm_range[:, 1], out=q_des)
+        # (np.clip(x, lo, hi) = min(max(x, lo), hi), as ufuncs: np.clip's wrapper costs 4x.)
+        np.maximum(q_des, q_arm - 0.1, out=q_des)
+        np.minimum(q_des, q_arm + 0.1, out=q_des)
+        np.maximum(q_des, self._arm_lo, out=q_des)
+        np.minimum(q_des, self._arm_hi, out=q_des)
         self._q_des = q_des
-        d.ctrl[self._robot_act[3:]] = self.servo.ctrl(q_des, qdot[3:])
+        # ArmServo.ctrl: q_des + (kv / kp) q̇_des.
+        ctrl[self._i_arm_act] = q_des + self._servo_kv_kp * qdot_arm
 
     def _warning_counts(self) -> list[int]:
         """MuJoCo's warning counters (``data.warning[i].number``), one per warning type."""
         return [w.number for w in self._warn_stats]
 
     def _check_divergence(self) -> None:
-        d = self.data
         warn = self._warning_counts()
         # A sum is finite iff every element is (barring overflow near 1e308, diverged anyway);
         # the max speed is NaN when any speed is, which fails the comparison too.
-        vmax = float(np.abs(d.qvel).max())
-        finite = math.isfinite(d.qpos.sum())
+        vmax = float(np.maximum.reduce(np.abs(self._v_qvel, out=self._abs_qvel)))
+        finite = math.isfinite(np.add.reduce(self._v_qpos))
         bad = not (finite and vmax <= self.params.divergence_speed)
         if bad or any(n > n0 for n, n0 in zip(warn, self._warn0, strict=True)):
             new = np.array(warn) - np.array(self._warn0)
@@ -563,33 +637,30 @@ class Session:
             self._auto_reset(f"physics diverged ({', '.join(names)})")
 
     def _record(self) -> None:
-        d, ids = self.data, self.ids
-        row = self.log.row
+        # One concatenate into the row, in CHANNELS order (checked by _RECORD_LAYOUT at
+        # import): a slice assignment per channel group cost ≈ 20 µs per step.
         ref = self._ref
-        c = COLUMN
-        row[c["step"]] = self.step_count
-        row[c["t"]] = d.time
         if ref is not None:
-            row[c["alpha"]] = ref.alpha
-            row[c["v_adm_x"] : c["v_adm_z"] + 1] = ref.v_adm
-            row[c["v_h_x"] : c["v_h_z"] + 1] = ref.v_h
-            row[c["v_d_x"] : c["v_d_z"] + 1] = ref.v_d
-            row[c["x_d_x"] : c["x_d_z"] + 1] = ref.p_world_d
+            head = [self.step_count, self.data.time, ref.alpha]
+            parts: tuple[Any, ...] = (head, self._f_h, ref.v_adm, ref.v_h, ref.v_d, ref.p_world_d)
         else:
-            row[c["alpha"] : c["v_d_z"] + 1] = 0.0
-            row[c["f_x"] : c["f_z"] + 1] = 0.0
-            row[c["x_d_x"] : c["x_d_z"] + 1] = d.site_xpos[ids.site_ee]
-        row[c["f_x"] : c["f_z"] + 1] = self._f_h
-        row[c["x_ee_x"] : c["x_ee_z"] + 1] = d.site_xpos[ids.site_ee]
-        row[c["base_x"] : c["base_yaw"] + 1] = d.qpos[self._robot_qadr[:3]]
-        row[c["hand_x"] : c["hand_z"] + 1] = self.world.human_hand_pos()
-        row[c["target_x"] : c["target_z"] + 1] = self.world.human_target
-        row[c["human_f_x"] : c["human_f_z"] + 1] = self.world.human_arm_force()
-        row[c["marker_robot_x"] : c["marker_robot_z"] + 1] = d.site_xpos[ids.site_marker_robot]
-        row[c["marker_human_x"] : c["marker_human_z"] + 1] = d.site_xpos[ids.site_marker_human]
-        row[c["qp_ok"]] = float(self._qp_ok)
-        row[c["safety"]] = _SAFETY_CODE.get(self._safety_state, 0.0)
-        row[c["qdot_0"] : c["qdot_8"] + 1] = self._qdot
+            head = [self.step_count, self.data.time, 0.0]
+            parts = (head, self._f_h, _ZERO9, self._v_x_ee)
+        np.concatenate(
+            (
+                *parts,
+                self._v_x_ee,
+                self._v_base_q,
+                self._v_hand,
+                self._v_target,
+                self._v_arm_force,
+                self._v_marker_robot,
+                self._v_marker_human,
+                [float(self._qp_ok), _SAFETY_CODE.get(self._safety_state, 0.0)],
+                self._qdot,
+            ),
+            out=self.log.row,
+        )
         self.log.commit()
 
     # ------------------------------------------------------------------ readers

@@ -1,0 +1,133 @@
+"""``cocarry bench`` structure (tiny repetition counts; no timing assertions: the benchmark is
+the measurement). The optimised-vs-plain-mink equality of the whole-body controller is
+``tests/test_whole_body.py::test_matches_plain_mink_formulation``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app import bench
+from app.bench import Bench, BenchConfig, MinkExamplePeer, format_report, run_bench
+from scenes.objects import PRESET_NAMES
+from scenes.robot import home_qpos, load_robot_model
+
+TINY = BenchConfig(
+    settle_s=0.05,
+    warmup_steps=2,
+    cycle_steps=6,
+    chain_steps=5,
+    rtf_sim_s=0.01,
+    switch_repeats=1,
+    render_frames=2,
+    telemetry_sim_s=0.02,
+    interactive_s=0.0,
+)
+
+
+@pytest.fixture(scope="module")
+def report() -> dict:
+    return run_bench(TINY)
+
+
+def _is_stats(entry: object, n: int | None = None) -> bool:
+    if not isinstance(entry, dict) or set(entry) - {"median_us", "p95_us", "n", "cpu_per_frame_us"}:
+        return False
+    ok = math.isfinite(entry["median_us"]) and entry["p95_us"] >= entry["median_us"] > 0.0
+    return ok and (n is None or entry["n"] == n)
+
+
+def test_every_section_is_present_and_well_formed(report: dict) -> None:
+    assert report["schema"] == bench.SCHEMA_VERSION
+    for name in ("presets", "chain", "rtf", "switch", "render", "telemetry"):
+        assert "error" not in report[name], (name, report[name])
+    assert "interactive" not in report  # interactive_s = 0 skips it
+    keys = ("full", "mj_step", "qp", "whole_body", "aci", "wrench", "peer", "peer_plain")
+    assert set(report["presets"]) == set(PRESET_NAMES)
+    for preset in PRESET_NAMES:
+        entry = report["presets"][preset]
+        for key in keys:
+            assert _is_stats(entry[key], TINY.cycle_steps), (preset, key, entry[key])
+        assert entry["state"]["resets"] == 0 and entry["state"]["qp_ok"]
+        assert report["rtf"][preset] > 0.0
+    assert set(report["chain"]) == {f"rope_n{n}" for n in TINY.segment_counts}
+    assert all(_is_stats(e, TINY.chain_steps) for e in report["chain"].values())
+    assert report["rtf"]["rope_n40"] > 0.0 and report["rtf"]["rope_n40_nq"] > 0
+    sw = report["switch"]
+    assert _is_stats(sw["object_preset"], len(PRESET_NAMES) * TINY.switch_repeats)
+    assert _is_stats(sw["controller"], 2 * TINY.switch_repeats)
+    assert _is_stats(sw["object_rebuild"], 2)
+    assert set(report["render"]) == {"clients_0", "clients_1", "clients_3"}
+    for entry in report["render"].values():
+        assert _is_stats(entry, TINY.render_frames) and entry["cpu_per_frame_us"] >= 0.0
+    assert report["telemetry"]["ms_per_sim_s"] >= 0.0
+    assert report["telemetry"]["ratio_to_control"] >= 0.0
+
+
+def test_ratios_and_targets_follow_from_the_medians(report: dict) -> None:
+    for preset in PRESET_NAMES:
+        r = report["presets"][preset]
+        full = r["full"]["median_us"]
+        expected = full / (r["mj_step"]["median_us"] + r["qp"]["median_us"])
+        assert report["ratios"]["full_over_physics_qp"][preset] == pytest.approx(expected)
+        assert report["ratios"]["full_over_peer"][preset] == pytest.approx(
+            full / r["peer"]["median_us"]
+        )
+    names = {t["name"] for t in report["targets"]}
+    assert {f"full_over_physics_qp.{p}" for p in PRESET_NAMES} <= names
+    assert {"rtf.rigid", "rtf.partial", "rtf.rope_n40", "switch.object_preset_max_ms"} <= names
+    for t in report["targets"]:
+        passed = t["value"] <= t["limit"] if t["kind"] == "max" else t["value"] >= t["limit"]
+        assert t["ok"] == passed
+
+
+def test_report_is_json_and_the_table_names_every_row(report: dict, tmp_path: Path) -> None:
+    path = tmp_path / "bench.json"
+    path.write_text(json.dumps(report))
+    assert json.loads(path.read_text())["presets"].keys() == report["presets"].keys()
+    table = format_report(report)
+    labels = "mj_step|bare QP|whole-body|ACI update|full cycle|peer: mink|headless RTF|switch"
+    labels += "|viser render|rerun telemetry|targets:"
+    for label in labels.split("|"):
+        assert label in table, label
+
+
+def test_cli_writes_json_and_prints_the_table(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The --quick counts, made tiny so the test stays short (its timing is not asserted).
+    quick = dataclasses.replace(TINY, label="quick")
+    monkeypatch.setattr(BenchConfig, "quick", staticmethod(lambda: quick))
+    out = tmp_path / "sub" / "bench.json"
+    assert Bench(json=out, quick=True).run() == 0
+    data = json.loads(out.read_text())
+    assert data["meta"]["quick"] is True
+    assert data["meta"]["config"] == json.loads(json.dumps(dataclasses.asdict(quick)))
+    assert "full cycle (Session.step)" in capsys.readouterr().out
+
+
+def test_mink_example_peer_tracks_a_pose() -> None:
+    """The peer is a working controller: it moves the ee towards the target within the limits."""
+    import mujoco
+
+    model = load_robot_model()
+    q = home_qpos(model)
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    p0 = data.site("ee").xpos.copy()
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, data.site("ee").xmat)
+    peer = MinkExamplePeer(model, q)
+    goal = p0 + np.array([0.05, 0.0, 0.0])
+    for _ in range(500):
+        vel = peer.step(q, goal, quat, 0.002)
+        q = q + vel * 0.002
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    assert np.linalg.norm(data.site("ee").xpos - goal) < 0.01

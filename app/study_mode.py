@@ -539,13 +539,14 @@ def parse_questionnaire(
         QuestionnaireError: Something is missing or off the scale; the message lists it all.
     """
     problems: list[str] = []
+    missing: list[str] = []  # reported together: "not answered: Q2, Q5"
     n_q = len(LIKERT_STATEMENTS)
     if len(likert) != n_q:
         problems.append(f"expected {n_q} Likert answers, got {len(likert)}")
     scores: list[int] = []
     for i, value in enumerate(list(likert)[:n_q], start=1):
         if _blank(value):
-            problems.append(f"Q{i} is not answered")
+            missing.append(f"Q{i}")
             continue
         v = _as_int(value)
         if v is None or not 1 <= v <= LIKERT_POINTS:
@@ -555,9 +556,10 @@ def parse_questionnaire(
     if len(tlx) != len(TLX_SUBSCALES):
         problems.append(f"expected {len(TLX_SUBSCALES)} NASA-TLX ratings, got {len(tlx)}")
     ratings: list[int] = []
+    unrated: list[str] = []
     for (_, title, _), value in zip(TLX_SUBSCALES, list(tlx), strict=False):
         if _blank(value):
-            problems.append(f"TLX {title} is not rated")
+            unrated.append(title)
             continue
         v = _as_int(value)
         if v is None or not 0 <= v <= 100 or v % TLX_STEP:
@@ -569,10 +571,11 @@ def parse_questionnaire(
         if len(pairs) != len(TLX_PAIRS):
             problems.append(f"expected {len(TLX_PAIRS)} TLX pair choices, got {len(pairs)}")
         tally = [0] * len(TLX_SUBSCALES)
+        unchosen: list[str] = []
         for n, ((a, b), value) in enumerate(zip(TLX_PAIRS, list(pairs), strict=False), start=1):
             names = f"{TLX_SUBSCALES[a][1]} vs {TLX_SUBSCALES[b][1]}"
             if _blank(value):
-                problems.append(f"TLX pair {n} ({names}) is not chosen")
+                unchosen.append(str(n))
                 continue
             chosen = _pair_choice(value, a, b)
             if chosen is None:
@@ -580,6 +583,12 @@ def parse_questionnaire(
                 continue
             tally[chosen] += 1
         weights = tuple(tally)
+        if unchosen:
+            problems.insert(0, f"TLX pairs not chosen: {', '.join(unchosen)}")
+    if unrated:
+        problems.insert(0, f"TLX not rated: {', '.join(unrated)}")
+    if missing:
+        problems.insert(0, f"not answered: {', '.join(missing)}")
     if problems:
         raise QuestionnaireError("; ".join(problems))
     return Questionnaire(likert=tuple(scores), tlx=tuple(ratings), weights=weights)

@@ -316,11 +316,11 @@ class StudyPanel:
                     )
                     for n, (a, b) in enumerate(TLX_PAIRS, start=1):
                         ta, tb = TLX_SUBSCALES[a][1], TLX_SUBSCALES[b][1]
+                        short = f"{n}. {ta.split()[0]} or {tb.split()[0]}"
                         self.pairs.append(
-                            gui.add_dropdown(
-                                f"Pair {n}", (UNANSWERED, ta, tb), initial_value=UNANSWERED
-                            )
+                            gui.add_dropdown(short, (UNANSWERED, ta, tb), initial_value=UNANSWERED)
                         )
+                self.q_error_md = gui.add_markdown("", visible=False)  # next to Submit
                 self.submit_button = gui.add_button("Submit", icon=viser.Icon.CHECK)
             with gui.add_folder("Experimenter", expand_by_default=False):
                 self.status_md = gui.add_markdown("")
@@ -449,6 +449,8 @@ class StudyPanel:
         error = self._error_text
         self._set(self.error_md, "content", error)
         self._set(self.error_md, "visible", bool(error))
+        self._set(self.q_error_md, "content", error)
+        self._set(self.q_error_md, "visible", bool(error) and s == "questionnaire")
         self._set(self.id_text, "visible", s in ("idle", "finished"))
         self._set(self.begin_button, "visible", s in ("idle", "finished"))
         self._set(self.rules_md, "visible", s == "rules")

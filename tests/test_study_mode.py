@@ -437,8 +437,10 @@ def test_invalid_input_is_refused_with_a_message(ui_run: UIRun) -> None:
     assert ui_run.id_after_bad == ""  # a typed name is not kept on screen
     text = ui_run.rejection
     assert text.startswith("⚠ not submitted:")
-    assert "Q2 is not answered" in text and "Q1 " not in text  # Q1 was answered
-    assert "TLX Physical demand is not rated" in text
+    assert "not answered: Q2, Q3, Q4, Q5, Q6, Q7, Q8, Q9, Q10;" in text  # Q1 was answered
+    assert (
+        "TLX not rated: Physical demand, Temporal demand, Performance, Effort, Frustration" in text
+    )
     q_rows, _ = read_rows(ui_run.directory / "questionnaires.csv", QUESTIONNAIRE_COLUMNS)
     assert ui_run.rows_before_valid == 0 and len(q_rows) == 2  # nothing stored when refused
 
@@ -597,7 +599,7 @@ def test_questionnaire_validation_names_every_problem() -> None:
     with pytest.raises(QuestionnaireError) as info:
         parse_questionnaire([UNANSWERED, 8, 0, "x", 4, 4, 4, 4, 4, 4], [50, 50, 50, 50, 50, 101])
     msg = str(info.value)
-    for part in ("Q1 is not answered", "Q2: 8", "Q3: 0", "Q4: 'x'", "TLX Frustration: 101"):
+    for part in ("not answered: Q1;", "Q2: 8", "Q3: 0", "Q4: 'x'", "TLX Frustration: 101"):
         assert part in msg
     with pytest.raises(QuestionnaireError, match="steps of 5"):
         parse_questionnaire([4] * 10, [52, 50, 50, 50, 50, 50])
@@ -611,6 +613,8 @@ def test_questionnaire_validation_names_every_problem() -> None:
     assert w.tlx_weighted == pytest.approx(100 * 5 / 15)
     with pytest.raises(QuestionnaireError, match=r"pair 1 .* is neither"):
         parse_questionnaire([4] * 10, [50] * 6, ["Effort", *pairs[1:]])
+    with pytest.raises(QuestionnaireError, match=r"TLX pairs not chosen: 2, 15$"):
+        parse_questionnaire([4] * 10, [50] * 6, [pairs[0], None, *pairs[2:-1], UNANSWERED])
     assert len(LIKERT_STATEMENTS) == 10
 
 

@@ -1591,13 +1591,15 @@ def _questionnaire_figure(summary: dict[str, Any], out: Path) -> Path:
                 text = _stars(q[i]["sign_test"]["p"])
                 ax.text(float(x[k]), top + 0.02 * ylim[1], text, ha="center", fontsize=8)
         names = [i.removeprefix("tlx_").replace("q", "Q") for i in items]
-        ax.set_xticks(x, names, rotation=0 if len(items) <= 10 else 30)
+        tlx = items[0].startswith("tlx_")
+        ax.set_xticks(x, names, rotation=25 if tlx else 0, ha="right" if tlx else "center")
         ax.set_ylim(*ylim)
         ax.set_title(title, fontsize=10)
-        ax.legend(frameon=False, fontsize=8)
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper right", ncol=len(ctrls), frameon=False, fontsize=8)
     n = len(summary.get("participants", []))
     fig.suptitle(f"Questionnaires (mean ± SE over {n} participants)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     path = out / "fig7_questionnaires.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -8,8 +8,9 @@
 * headless, from the stepping loop (:meth:`Telemetry.on_step`, for trials, tests and
   :func:`measure_overhead`), on simulated time:
 
-a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.25 s)
-and a recording written every ``file_period_s`` (1 s). Each send turns the rows and frames
+a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.3 s;
+its 3D frames in batches every ``live_3d_period_s``, 0.6 s) and a recording written every
+``file_period_s`` (1 s). Each send turns the rows and frames
 waiting for that output into Arrow columns, one rerun chunk per entity (the SDK's
 ``send_arrow_chunk``). Rerun's cost is per chunk (~0.1-0.2 ms of CPU here, and ~1.5 kB of
 schema in a file), hardly per value: this is ~40x cheaper than one ``log`` call per scalar and
@@ -126,6 +127,9 @@ class TelemetryParams:
         live_period_s: Time between two sends to the live viewer [s] (wall time in the
             thread, simulated time headless), in [0.02, 2]: the live latency. Each send costs
             one rerun chunk per entity (~0.1 ms each, the dominating cost), so shorter costs more.
+        live_3d_period_s: Time between two sends of the 3D frames to the live viewer [s], in
+            [live_period_s, 5]: all frames are sent (``pose_rate_hz``), in batches; the 3D
+            costs the most per send, and the viser UI is the smooth live 3D view.
         file_period_s: Time between two writes to a recording [s], in [0.05, 10]: bigger,
             fewer chunks keep the file small; a process killed without its signal handler
             (SIGKILL) loses at most this much.
@@ -141,7 +145,8 @@ class TelemetryParams:
     recordings_dir: str = "recordings"
     scalar_rate_hz: float = 100.0
     pose_rate_hz: float = 30.0
-    live_period_s: float = 0.25
+    live_period_s: float = 0.3
+    live_3d_period_s: float = 0.6
     file_period_s: float = 1.0
     application_id: str = "cocarry"
     min_free_mb: float = 64.0
@@ -160,6 +165,10 @@ class TelemetryParams:
             raise ValueError(f"pose_rate_hz must be in (0, 120] Hz, got {self.pose_rate_hz}")
         if not (0.02 <= self.live_period_s <= 2.0):
             raise ValueError(f"live_period_s must be in [0.02, 2] s, got {self.live_period_s}")
+        if not (self.live_period_s <= self.live_3d_period_s <= 5.0):
+            raise ValueError(
+                f"live_3d_period_s must be in [live_period_s, 5] s, got {self.live_3d_period_s}"
+            )
         if not (0.05 <= self.file_period_s <= 10.0):
             raise ValueError(f"file_period_s must be in [0.05, 10] s, got {self.file_period_s}")
         if not self.recordings_dir:
@@ -197,11 +206,19 @@ class _Output:
     name: str
     rec: RecordingStream
     period_s: float
+    frames_period_s: float
+    """The 3D frames go out less often than the scalars (all of them, in bigger batches)."""
     due_s: float = -math.inf
+    frames_due_s: float = -math.inf
     rows: list[np.ndarray] = dataclasses.field(default_factory=list)
     frames: list[Snapshot] = dataclasses.field(default_factory=list)
     """Snapshots of the 3D frames to send (forward kinematics runs at send time)."""
     events: list[tuple[int, str, str]] = dataclasses.field(default_factory=list)
+
+
+def _due(now_s: float, due_s: float, period_s: float) -> bool:
+    """Whether ``now_s`` reached ``due_s`` (or the clock changed: due more than a period away)."""
+    return now_s >= due_s or due_s - now_s > period_s
 
 
 class SessionLike(Protocol):
@@ -321,14 +338,17 @@ class _Columns:
         self.n = len(steps)
         self.timelines = {
             bp.STEP_TIMELINE: pa.array(steps),
-            bp.TIME_TIMELINE: pa.array(steps * dt_ns, pa.duration("ns")),
+            bp.TIME_TIMELINE: pa.array((steps * dt_ns).astype("m8[ns]")),  # 3x faster
         }
         self.entities: dict[str, dict[Any, pa.Array]] = {}
+        self._offsets: dict[int, pa.Array] = {}
 
     def _add(self, entity: str, component: str, inner: pa.Array, per_row: int | None) -> None:
         descriptor, list_type = _descriptor(component)
         k = 1 if per_row is None else per_row
-        offsets = pa.array(np.arange(0, self.n * k + 1, k, dtype=np.int32))
+        offsets = self._offsets.get(k)
+        if offsets is None:
+            offsets = self._offsets[k] = pa.array(np.arange(0, self.n * k + 1, k, dtype=np.int32))
         array = pa.ListArray.from_arrays(offsets, inner, type=list_type)
         self.entities.setdefault(entity, {})[descriptor] = array
 
@@ -921,7 +941,10 @@ class Telemetry:
                 if isinstance(error, TelemetryError):
                     raise
                 raise TelemetryError(f"cannot start live rerun output {mode!r}: {error}") from error
-            self._live = _Output("live", rec, self.params.live_period_s)
+            p = self.params
+            self._live = _Output(
+                "live", rec, p.live_period_s, max(p.live_period_s, p.live_3d_period_s)
+            )
             self._live_mode = mode  # type: ignore[assignment]
             where = f" ({self.viewer_url})" if self._served is not None else ""
             self._event_locked(f"live output: {mode}{where}")
@@ -1003,7 +1026,7 @@ class Telemetry:
                 raise TelemetryError(
                     f"cannot write the recording {str(target)!r}: {error}"
                 ) from error
-            self._file = _Output("file", rec, self.params.file_period_s)
+            self._file = _Output("file", rec, self.params.file_period_s, self.params.file_period_s)
             self._file_path = target
             self._next_space_check = time.monotonic() + 2.0
             self._event_locked(
@@ -1149,6 +1172,13 @@ class Telemetry:
         """
         t0 = time.thread_time()
         with self._lock:
+            due = [
+                out
+                for out in self._outputs()
+                if now_s is None or _due(now_s, out.due_s, out.period_s)
+            ]
+            if not due:
+                return 0
             self._collect()
             if self._file is not None and time.monotonic() >= self._next_space_check:
                 self._next_space_check = time.monotonic() + 2.0
@@ -1156,28 +1186,29 @@ class Telemetry:
                     self._check_space(self._file_path.parent if self._file_path else Path("."))
                 except TelemetryError as error:
                     self._fail_file(str(error), flush=True)
-            sent = 0
-            for out in self._outputs():
+            for out in due:
+                if out is not self._live and out is not self._file:
+                    continue  # closed just now (a failure)
                 if now_s is not None:
-                    if now_s < out.due_s and out.due_s - now_s <= out.period_s:
-                        continue
                     out.due_s = now_s + out.period_s
-                self._flush_output(out)
-                sent += 1
+                self._flush_output(out, now_s)
         self.stats.cpu_s += time.thread_time() - t0
-        return sent
+        return len(due)
 
     def flush(self) -> None:
         """Send everything pending to every output now (does not close anything)."""
         self.send(None)
 
-    def _flush_output(self, out: _Output) -> None:
+    def _flush_output(self, out: _Output, now_s: float | None = None) -> None:
+        """Send what waits for ``out`` (the 3D frames only when they are due at ``now_s``)."""
         batches: list[_Columns] = []
         if out.rows:
             rows = np.concatenate(out.rows) if len(out.rows) > 1 else out.rows[0]
             out.rows = []
             batches.append(self._scalar_columns(rows))
-        if out.frames:
+        if out.frames and (now_s is None or _due(now_s, out.frames_due_s, out.frames_period_s)):
+            if now_s is not None:
+                out.frames_due_s = now_s + out.frames_period_s
             frames, out.frames = out.frames, []
             if self._kin is not None:
                 batches.append(self._frame_columns(frames, self._kin))
@@ -1388,8 +1419,8 @@ class TelemetryCost:
     control_cpu_s: float
     """CPU time of the control steps (``Session.step``) [s]."""
     telemetry_cpu_s: float
-    """Everything else the process spent: capture, build, send, rerun's encoder and writer
-    threads, the final flush [s]."""
+    """Telemetry's own calls (capture, build, send, the final flush) plus all the CPU time of
+    the process' other threads (rerun's encoders, file writer, gRPC client) [s]."""
     file_bytes: int
     scalar_rate_hz: float
     pose_rate_hz: float
@@ -1410,6 +1441,7 @@ class TelemetryCost:
         return self.telemetry_cpu_s / self.control_cpu_s
 
     def summary(self) -> str:
+        """One line for the benchmark's report."""
         return (
             f"telemetry {self.telemetry_ms_per_sim_s:.1f} ms per simulated s vs control loop "
             f"{self.control_ms_per_sim_s:.1f} ms (ratio {100 * self.ratio:.1f} %), scalars "
@@ -1423,18 +1455,22 @@ def measure_overhead(
     session: Any = None,
     params: TelemetryParams | None = None,
     path: str | os.PathLike[str] | None = None,
+    record: bool = True,
 ) -> TelemetryCost:
     """Run ``seconds`` of the paper's path headless while recording, and split the CPU time.
 
-    The control steps are timed with the stepping thread's CPU clock; everything else the
-    process spends (telemetry's own work, rerun's encoder/writer threads and the final flush,
-    measured with the process CPU clock) is telemetry's cost. For ``cocarry bench``.
+    ``Session.step`` and :meth:`Telemetry.on_step` are timed with the stepping thread's CPU
+    clock; telemetry's cost is its own calls plus every other thread of the process (rerun's
+    encoders, writer and gRPC client; measured as process CPU minus this thread's). The
+    scripted human's commands count for neither. With ``params.live`` set, the live output
+    runs too (a served viewer is a separate process: not counted). For ``cocarry bench``.
 
     Args:
         seconds: Simulated time [s] (after the session's settling).
         session: A session to run (default: a fresh ``Session()``).
         params: Telemetry parameters (default: recording only, no live output).
         path: The ``.rrd`` to write (default: a temporary file, deleted afterwards).
+        record: Write a recording (False: only ``params.live``, e.g. ``serve``).
     """
     import tempfile
 
@@ -1449,29 +1485,36 @@ def measure_overhead(
         path = Path(tmp.name) / "overhead.rrd"
     try:
         tel = Telemetry(session, params, track_points=np.zeros((0, 3)))
-        tel.start_recording(path=path)
+        if record:
+            tel.start_recording(path=path)
         p0 = session.latest().p_world_target
         n = round(seconds / session.control_dt_s)
-        control = 0.0
-        cpu0 = time.process_time()
+        control = mine = 0.0
+        cpu0, main0 = time.process_time(), time.thread_time()
         for k in range(n):
-            if k % 10 == 0:
+            if k % 10 == 0:  # the scripted human: neither control nor telemetry
                 target = paper_path_target(p0, k * session.control_dt_s)
                 session.submit(cmd.SetHandTarget.of(target))
             t0 = time.thread_time()
             session.step()
-            control += time.thread_time() - t0
+            t1 = time.thread_time()
             tel.on_step()
+            t2 = time.thread_time()
+            control += t1 - t0
+            mine += t2 - t1
+        t0 = time.thread_time()
         tel.close()
-        total = time.process_time() - cpu0
-        size = Path(path).stat().st_size
+        mine += time.thread_time() - t0
+        # Rerun's encoder/writer/network threads: everything the process spent off this thread.
+        background = (time.process_time() - cpu0) - (time.thread_time() - main0)
+        size = Path(path).stat().st_size if record else 0
     finally:
         if tmp is not None:
             tmp.cleanup()
     return TelemetryCost(
         sim_s=n * session.control_dt_s,
         control_cpu_s=control,
-        telemetry_cpu_s=max(0.0, total - control),
+        telemetry_cpu_s=mine + max(0.0, background),
         file_bytes=size,
         scalar_rate_hz=1.0 / (tel._scalar_every * session.control_dt_s),
         pose_rate_hz=1.0 / (tel._pose_every * session.control_dt_s),

@@ -445,13 +445,19 @@ class SoakReport:
 
 
 class _ErrorCounter(logging.Handler):
-    """Counts ERROR records (exceptions logged by the loops, callbacks, telemetry)."""
+    """Counts ERROR records (exceptions logged by GUI callbacks, telemetry, libraries).
+
+    The control loop's and the render loop's own failures are counted by the runner and the
+    UI (``errors``, ``frame_errors``), so their records are not counted twice.
+    """
 
     def __init__(self, report: SoakReport) -> None:
         super().__init__(logging.ERROR)
         self.report = report
 
     def emit(self, record: logging.LogRecord) -> None:
+        if record.name == "app.runner" or record.getMessage().startswith("render frame failed"):
+            return
         self.report.logged_errors += 1
         if len(self.report.errors) < 20:
             self.report.errors.append(f"{record.name}: {record.getMessage()}")
@@ -904,6 +910,9 @@ class _SoakRun:
         r.steps = snap.step
         r.sim_s = snap.step * self.session.control_dt_s
         r.control_exceptions = self.runner.errors
+        if self.runner.errors:
+            r.errors.append(f"control loop: {self.runner.errors} failed step(s), last: "
+                            f"{self.runner.last_error}")  # fmt: skip
         r.render_exceptions = self.ui.frame_errors
         r.deadline_misses = self.runner.deadline_misses
         r.auto_resets = snap.auto_resets

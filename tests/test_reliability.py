@@ -124,7 +124,7 @@ def test_reset_during_a_runtime_tare_does_not_keep_holding_the_robot() -> None:
     """An object switch starts a runtime tare (robot held ~0.8 s); a reset right after tares
     by itself: the old hold must not outlive it (it used to hold until its old deadline,
     which after the reset's clock restart meant seconds of a frozen robot)."""
-    s = Session(SessionParams(object="rope", controller="admittance"))
+    s = Session(_fast(object="rope", controller="admittance"))
     s.run(2.0)
     s.submit(cmd.SetObject("rigid"))
     s.run(0.1)
@@ -405,7 +405,7 @@ def test_protective_stop_triggers_above_the_limit_and_releases_below_it() -> Non
     """Closed loop, rigid object: a pull above 150 N stops the robot (it holds, the snapshot
     says why); |F_H| between the release level (75 N) and the limit keeps it stopped; below
     75 N for 1 s it releases, says so, and the robot follows a normal pull again."""
-    s = Session(SessionParams(object="rigid", controller="admittance"))
+    s = Session(_fast(object="rigid", controller="admittance"))
     sp = s.safety.params
     s.run(0.2)
     n0 = s.notice_count
@@ -507,6 +507,17 @@ def rig() -> Iterator[Rig]:
         server.stop()
 
 
+def _step_until(rig: Rig, pred: Any, what: str) -> None:
+    """Step (and render) until ``pred()``. viser sets a handle's value first and runs its
+    callbacks after, in its own thread: the UI's command may reach the session a bit later."""
+
+    def stepped() -> bool:
+        rig.run(0.002)
+        return bool(pred())
+
+    _wait(stepped, what=what)
+
+
 def _arrived(rig: Rig, p: Any) -> bool:
     return bool(np.array_equal(np.asarray(rig.ui.gizmo.position), np.asarray(p), equal_nan=True))
 
@@ -526,8 +537,8 @@ def test_bad_gizmo_values_from_a_browser(rig: Rig) -> None:
             n0 = s.notice_count
             client.drag(bad)
             _wait(lambda bad=bad: _arrived(rig, bad), what="the drag update")
-            rig.run(0.05)
-            assert any(n.startswith(message) for n in _new_notices(s, n0)), message
+            _step_until(rig, lambda m=message, n0=n0: any(n.startswith(m) for n in
+                        _new_notices(s, n0)), what=message)  # fmt: skip
             _assert_still_steps(s, 0.05)
         client.drag(None, "end")
         _wait(lambda: any(m.get("type") == "NotificationShowMessage" and
@@ -573,8 +584,8 @@ def test_slider_extremes_and_invalid_combinations_from_a_browser(rig: Rig) -> No
             n0 = s.notice_count
             client.set_gui(handle, value)
             _wait(lambda h=handle, v=value: _same(h.value, v), what=f"{name} = {value}")
-            rig.run(0.02)
-            assert any(n.startswith(message) for n in _new_notices(s, n0)), (name, value)
+            _step_until(rig, lambda m=message, n0=n0: any(n.startswith(m) for n in
+                        _new_notices(s, n0)), what=f"{message} ({name} = {value})")  # fmt: skip
             assert (s.controller.params, s.wbc.params, s.world.human_params,
                     s.mocap.params) == params0  # fmt: skip
             default = {"mass_slider": 6.0, "damping_slider": 30.0, "window_slider": 0.25,
@@ -584,9 +595,8 @@ def test_slider_extremes_and_invalid_combinations_from_a_browser(rig: Rig) -> No
             rig.run(0.02)
         _assert_still_steps(s, 0.2)
         client.set_gui(ui.mass_slider, 12.0)
-        _wait(lambda: ui.mass_slider.value == 12.0, what="a valid mass")
-        rig.run(0.02)
-        assert s.controller.params.admittance.mass_kg == (12.0, 12.0, 12.0)
+        _step_until(rig, lambda: s.controller.params.admittance.mass_kg == (12.0, 12.0, 12.0),
+                    what="a valid mass taken")  # fmt: skip
         assert rig.ui.frame_errors == 0
     finally:
         client.close()
@@ -610,6 +620,8 @@ def test_ten_switches_per_second_from_a_browser(rig: Rig) -> None:
             _wait(lambda o=obj, c=ctrl: (ui.object_dropdown.value, ui.controller_dropdown.value)
                   == (o, c), what="the switch")  # fmt: skip
             rig.run(0.1)
+        _step_until(rig, lambda: (s.latest().object_name, s.latest().controller)
+                    == ("rigid", "aci"), what="the last switch applied")  # fmt: skip
         rig.run(0.5)
         snap = s.latest()
         assert (snap.object_name, snap.controller) == ("rigid", "aci")
@@ -635,7 +647,9 @@ def test_switching_the_object_mid_drag(rig: Rig) -> None:
             _wait(lambda p=p: _arrived(rig, p), what="the drag update")
             if k == 10:
                 client.set_gui(ui.object_dropdown, "rope")  # lighter: re-tared, robot held
-                _wait(lambda: ui.object_dropdown.value == "rope", what="the switch")
+                _step_until(rig, lambda: s.latest().object_name == "rope", what="the switch")
+            _step_until(rig, lambda p=p: np.allclose(s.latest().p_world_target, p, atol=1e-9),
+                        what=f"drag update {k} applied")  # fmt: skip
             rig.run(0.05)
             assert np.allclose(s.latest().p_world_target, p, atol=1e-9), k
             assert np.allclose(ui.gizmo.position, p, atol=1e-9)  # not yanked back
@@ -660,8 +674,7 @@ def test_a_client_leaving_mid_drag(rig: Rig, how: str) -> None:
     p = start + np.array([0.05, 0.0, 0.0])
     client.drag(p)
     _wait(lambda: _arrived(rig, p), what="the drag update")
-    rig.run(0.05)
-    assert ui._dragging
+    _step_until(rig, lambda: bool(ui._dragging), what="the UI to see the drag")
     getattr(client, how)()
     _wait(lambda: not rig.server.get_clients(), what="the server to drop the client")
     assert not ui._dragging
@@ -863,8 +876,8 @@ def test_binding_all_interfaces_prints_a_warning(
     with pytest.raises(_StopError):
         start_demo(host="127.0.0.1", port=free_port(), out=out)
     assert out.getvalue() == ""
-    # The CLI flag: ``cocarry demo --host 0.0.0.0``.
-    monkeypatch.setattr(app.demo, "run_demo", lambda **_k: 0)
-    assert app.cli.main(["demo", "--host", "0.0.0.0"]) == 0
+    # The CLI flag: ``cocarry demo --host 0.0.0.0`` (stopped at the same place).
+    with pytest.raises(_StopError):
+        app.cli.main(["demo", "--host", "0.0.0.0", "--port", str(free_port())])
     err = " ".join(capsys.readouterr().err.split())
-    assert "WARNING: binding 0.0.0.0" in err and "drive the simulation" in err
+    assert "WARNING: binding" in err and "0.0.0.0" in err and "drive the simulation" in err

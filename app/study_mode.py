@@ -721,6 +721,8 @@ class PathProgress:
         self._dir = seg / np.where(self._len > 0, self._len, 1.0)[:, None]
         self._cum = np.concatenate([[0.0], np.cumsum(self._len)])
         self.total_m = float(self._cum[-1])
+        self.armed = False
+        """Whether the hand has been inside the start zone (a run starts only from there)."""
         self.started = False
         self.index = 0
         """Sub-movement under way (0 … 5, :data:`app.experiment.MOVEMENT_NAMES`)."""
@@ -739,6 +741,9 @@ class PathProgress:
             return 0
         if not self.started:
             if float(np.linalg.norm(self._p - self.waypoints[0])) <= self.start_zone_m:
+                self.armed = True
+                return 0
+            if not self.armed:  # still away from the start (e.g. dragged during the reset)
                 return 0
             self.started = True
         corner = self.waypoints[self.index + 1]
@@ -931,6 +936,7 @@ class StudyMode:
         self._waypoints = np.zeros((0, 3))
         self._progress: PathProgress | None = None
         self._offset = np.zeros(3)
+        self._rest_offset: np.ndarray | None = None
         self._resets0 = 0
         self._seq = 0
         self._pre_row: np.ndarray | None = None
@@ -1159,8 +1165,15 @@ class StudyMode:
     def _on_armed(self, snap: Snapshot) -> None:
         p = self.params
         target = np.asarray(snap.p_world_target, dtype=float)
-        self._offset = target - np.asarray(snap.p_world_hand, dtype=float)
-        self._waypoints = path_waypoints(target, p.scaled_path)
+        world = getattr(self.session, "world", None)
+        home = getattr(world, "human_target_home", None)
+        home = target if home is None else np.asarray(home, dtype=float)
+        if float(np.linalg.norm(target - home)) < 1e-6 or self._rest_offset is None:
+            # The hand at rest under its target: its sag (the weight it holds) is the offset.
+            self._rest_offset = target - np.asarray(snap.p_world_hand, dtype=float)
+        # else someone dragged between the reset and this poll: keep the last rest offset
+        self._offset = self._rest_offset.copy()
+        self._waypoints = path_waypoints(home, p.scaled_path)
         self._progress = PathProgress(self._waypoints, p.reach, p.start_zone)
         self._resets0 = snap.resets
         self._seq = self.session.log.count
@@ -1380,6 +1393,8 @@ class StudyMode:
             text = f"Participant **{self.participant}**: read the rules, then press *Start*."
         elif s == "arming":
             text = f"{what}: the robot goes home…"
+        elif s == "ready" and self._progress is not None and not self._progress.armed:
+            text = f"{what}: bring the hand back to the start (the green ball)."
         elif s == "ready":
             text = f"{what}: **ready**. Move the hand along the track to start."
         elif s == "running":

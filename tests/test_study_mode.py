@@ -631,7 +631,10 @@ def test_path_progress_labels_the_intervals_in_order() -> None:
     # 0 again once the last corner is reached (the trial is over)
     assert [k for k, _ in itertools.groupby(labels)] == [0, 1, 2, 3, 4, 5, 0]
     prog = PathProgress(pts, 0.01, 0.005)
-    prog.update(pts[0] + np.array([0.0, 0.0, -0.03]))  # half-way down
+    away = pts[0] + np.array([0.0, 0.0, -0.03])  # half-way down
+    assert prog.update(away) == 0 and not prog.started  # never seen at the start yet
+    prog.update(pts[0])
+    prog.update(away)
     assert (
         prog.started and prog.interval == 1 and prog.fraction == pytest.approx(0.03 / prog.total_m)
     )

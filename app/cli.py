@@ -1,4 +1,5 @@
-"""The ``cocarry`` command line (tyro): ``demo``, ``trial``, ``study``, ``bench``.
+"""The ``cocarry`` command line (tyro): ``demo``, ``trial``, ``study``, ``study-report``,
+``bench``, ``soak``.
 
 Every flag comes from a frozen dataclass: the subcommand's own fields plus the nested
 :class:`~app.session.SessionParams` (``--object``, ``--controller`` and
@@ -11,7 +12,8 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import sys
-from typing import Annotated, Any, Union
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
 
 import tyro
 
@@ -33,6 +35,18 @@ class Demo:
     """Simulation speed (simulated seconds per wall second): 0.25, 0.5, 1 or 2."""
     render_hz: float = 30.0
     """Scene update rate sent to the browsers [Hz]."""
+    rerun: Literal["off", "spawn", "serve", "connect"] = "serve"
+    """Live rerun telemetry: off, spawn (native viewer), serve (rerun's web viewer on
+    loopback, linked in the panel) or connect (to ``--rerun-url``)."""
+    rerun_url: str | None = None
+    """gRPC URL of a running viewer for ``--rerun connect`` (rerun+http://HOST:PORT/proxy)."""
+    record: Path | None = None
+    """Record the run to this .rrd file from the start (open it with ``rerun FILE.rrd``)."""
+    recordings_dir: Path = Path("recordings")
+    """Where the panel's Record toggle writes (generated names, never user text)."""
+    study: Path | None = None
+    """Run the paper's user-study protocol with real participants, writing into this
+    directory (trials.csv, questionnaires.csv, one .rrd per trial)."""
     session: SessionParams = dataclasses.field(default_factory=SessionParams)
     """Object, controller and every control-law parameter."""
 
@@ -46,12 +60,24 @@ class Demo:
             )
         from app.demo import run_demo
 
+        telemetry = None
+        if self.rerun != "off" or self.record is not None:
+            from app.telemetry import TelemetryParams
+
+            telemetry = TelemetryParams(
+                live=self.rerun,
+                connect_url=self.rerun_url,
+                recordings_dir=str(self.recordings_dir),
+            )
         return run_demo(
             host=self.host,
             port=self.port,
             params=self.session,
             speed=self.speed,
             render_hz=self.render_hz,
+            telemetry=telemetry,
+            record=self.record,
+            study=self.study,
         )
 
 
@@ -86,7 +112,9 @@ def _commands() -> dict[str, Any]:
     for sub, module, name in (
         ("trial", "app.experiment", "Trial"),
         ("study", "app.study", "Study"),
+        ("study-report", "app.study_mode", "StudyReport"),
         ("bench", "app.bench", "Bench"),
+        ("soak", "app.soak", "Soak"),
     ):
         cls = _optional(module, name)
         commands[sub] = _not_yet(sub) if cls is None else cls

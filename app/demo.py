@@ -11,13 +11,17 @@ from __future__ import annotations
 import dataclasses
 import sys
 import threading
-from typing import TextIO
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 import viser
 
 from app.runner import SessionRunner
 from app.session import Session, SessionParams
 from app.ui import DemoUI
+
+if TYPE_CHECKING:
+    from app.telemetry import TelemetryParams
 
 __all__ = ["LOOPBACK_HOSTS", "Demo", "demo_url", "run_demo", "start_demo"]
 
@@ -107,11 +111,45 @@ def run_demo(
     params: SessionParams | None = None,
     speed: float = 1.0,
     render_hz: float = 30.0,
+    telemetry: TelemetryParams | None = None,
+    record: str | Path | None = None,
+    study: str | Path | None = None,
 ) -> int:
-    """Run the demo until Ctrl-C; prints the URL. Returns the exit status (0)."""
+    """Run the demo until Ctrl-C; prints the URL. Returns the exit status.
+
+    Args:
+        host: Interface to bind.
+        port: TCP port.
+        params: Session parameters.
+        speed: Initial simulation speed.
+        render_hz: Render rate [Hz].
+        telemetry: Rerun telemetry (live mode, recordings directory); None: no rerun at all.
+        record: Record the run to this ``.rrd`` file from the start.
+        study: Run the study protocol (``app.study_mode``), writing into this directory.
+    """
     demo = start_demo(host=host, port=port, params=params, speed=speed, render_hz=render_hz)
-    print(f"cocarry demo: open {demo.url} in a browser (Ctrl-C to stop)", flush=True)
+    panel = None
     try:
+        if telemetry is not None or record is not None:
+            from app.rerun_panel import attach_telemetry
+            from app.telemetry import TelemetryError, install_signal_flush
+
+            try:
+                panel = attach_telemetry(demo, telemetry, record)
+            except TelemetryError as error:
+                print(f"cocarry demo: rerun telemetry is off: {error}", file=sys.stderr)
+            else:
+                install_signal_flush(panel.telemetry)
+                if panel.telemetry.viewer_url:
+                    print(f"cocarry demo: rerun web viewer at {panel.telemetry.viewer_url}")
+                if panel.telemetry.recording_path is not None:
+                    print(f"cocarry demo: recording to {panel.telemetry.recording_path}")
+        if study is not None:
+            from app.study_mode import attach_study
+
+            attach_study(demo, study)
+            print(f"cocarry demo: study mode, writing into {study}")
+        print(f"cocarry demo: open {demo.url} in a browser (Ctrl-C to stop)", flush=True)
         stop = threading.Event()
         while not stop.wait(1.0):
             if not demo.runner.running:  # pragma: no cover - the runner never dies by design
@@ -120,5 +158,9 @@ def run_demo(
     except KeyboardInterrupt:
         print("\ncocarry demo: stopping", flush=True)
     finally:
+        if panel is not None:
+            path = panel.telemetry.close()
+            if path is not None:
+                print(f"cocarry demo: recording saved: {path} (open it with: rerun {path})")
         demo.stop()
     return 0

@@ -1,0 +1,107 @@
+"""The demo's rerun controls: live viewer mode, the served viewer's link, a Record toggle.
+
+:func:`attach_telemetry` starts a :class:`~app.telemetry.Telemetry` for a running demo (its own
+thread, never inside the control step) and adds a "Rerun" folder to the viser panel. The panel
+has no free-text input: recordings get generated names under the recordings directory, and
+``connect`` (which needs a URL) is a command-line choice only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from app.telemetry import Telemetry, TelemetryError, TelemetryParams
+
+__all__ = ["RerunPanel", "attach_telemetry"]
+
+_LOG = logging.getLogger(__name__)
+_PANEL_MODES = ("off", "spawn", "serve")
+
+
+class RerunPanel:
+    """GUI handles of the rerun folder, bound to one :class:`Telemetry`."""
+
+    def __init__(self, server: viser.ViserServer, telemetry: Telemetry) -> None:
+        self.server = server
+        self.telemetry = telemetry
+        gui = server.gui
+        with gui.add_folder("Rerun telemetry", expand_by_default=False):
+            mode = telemetry.live_mode if telemetry.live_mode in _PANEL_MODES else "off"
+            self.live = gui.add_dropdown("Live viewer", options=_PANEL_MODES, initial_value=mode)
+            self.link = gui.add_markdown(self._link_text())
+            self.record = gui.add_checkbox("Record .rrd", initial_value=telemetry.recording)
+            self.status = gui.add_markdown(self._status_text())
+        self.live.on_update(self._on_live)
+        self.record.on_update(self._on_record)
+
+    def _link_text(self) -> str:
+        url = self.telemetry.viewer_url
+        if url:
+            return f"Live plots: [open rerun's web viewer]({url})"
+        return "Live plots: off (choose *serve* for a web viewer link)"
+
+    def _status_text(self, error: str = "") -> str:
+        path = self.telemetry.recording_path
+        text = f"Recording to `{path}`" if path is not None else "Not recording"
+        return f"{text}\n\n**{error}**" if error else text
+
+    def _notify(self, title: str, body: str) -> None:
+        for client in self.server.get_clients().values():
+            with contextlib.suppress(Exception):
+                client.add_notification(title, body, auto_close_seconds=6.0)
+
+    def _on_live(self, _event: Any) -> None:
+        mode = str(self.live.value)
+        try:
+            self.telemetry.set_live(mode)
+        except (TelemetryError, ValueError) as error:
+            self._notify("Rerun", str(error))
+            self.live.value = "off"
+        self.link.content = self._link_text()
+
+    def _on_record(self, _event: Any) -> None:
+        error = ""
+        if self.record.value:
+            try:
+                self.telemetry.start_recording()
+            except TelemetryError as exc:
+                error = str(exc)
+                self._notify("Recording failed", error)
+                self.record.value = False
+        else:
+            path = self.telemetry.stop_recording()
+            if path is not None:
+                self._notify("Recording saved", f"{path} (open it with: rerun {path})")
+        self.status.content = self._status_text(error)
+
+
+def attach_telemetry(
+    demo: Any, params: TelemetryParams | None = None, record: str | Path | None = None
+) -> RerunPanel:
+    """Start telemetry for ``demo`` (an :class:`app.demo.Demo`) and add its panel folder.
+
+    Args:
+        demo: The running demo.
+        params: Telemetry parameters (live mode, recordings directory, rates).
+        record: Start recording at once: a ``.rrd`` path (CLI ``--record``), or None.
+
+    Raises:
+        TelemetryError: The live output or the recording could not be started.
+    """
+    telemetry = Telemetry(demo.session, params)
+    try:
+        if record is not None:
+            telemetry.start_recording(path=record)
+        telemetry.start()
+        panel = RerunPanel(demo.server, telemetry)
+    except BaseException:
+        telemetry.close()
+        raise
+    if telemetry.viewer_url:
+        _LOG.info("rerun web viewer: %s", telemetry.viewer_url)
+    return panel

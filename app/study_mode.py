@@ -848,7 +848,11 @@ _VH = slice(_C["v_h_x"], _C["v_h_z"] + 1)
 
 
 class _Recorder:
-    """One rerun recording per run, driven from :meth:`StudyMode.poll` (on sim time)."""
+    """One rerun recording per run, driven from :meth:`StudyMode.poll` (on sim time).
+
+    Each run gets a fresh :class:`app.telemetry.Telemetry` (it starts reading the step log
+    where the log is now, so a file holds its run only) that is closed with the file.
+    """
 
     def __init__(self, session: SessionLike, track: np.ndarray) -> None:
         self.session = session
@@ -857,18 +861,18 @@ class _Recorder:
         self.error = ""
 
     def start(self, path: Path) -> Path | None:
+        self.stop()
         try:
             from app.telemetry import Telemetry, TelemetryParams
 
-            if self.telemetry is None:
-                self.telemetry = Telemetry(
-                    self.session, TelemetryParams(live="off"), track_points=self.track
-                )
-            self.telemetry.flush()  # drop the rows between two runs (no output is open)
+            self.telemetry = Telemetry(
+                self.session, TelemetryParams(live="off"), track_points=self.track
+            )
             return self.telemetry.start_recording(path=path)
         except Exception as error:  # rerun missing, disk full: the study goes on without
             _LOG.warning("study: no recording %s: %s", path, error)
             self.error = f"no recording for this run ({type(error).__name__}; see the log)"
+            self.stop()
             return None
 
     def pump(self, t_s: float) -> None:
@@ -877,17 +881,16 @@ class _Recorder:
             self.telemetry.send(t_s)
 
     def stop(self) -> None:
-        if self.telemetry is not None:
+        telemetry, self.telemetry = self.telemetry, None
+        if telemetry is not None:
             try:
-                self.telemetry.stop_recording()
+                telemetry.close()
             except Exception as error:
                 _LOG.warning("study: recording not closed cleanly: %s", error)
                 self.error = "the last recording was not closed cleanly (see the log)"
 
     def close(self) -> None:
-        if self.telemetry is not None:
-            self.telemetry.close()
-            self.telemetry = None
+        self.stop()
 
 
 class StudyMode:

@@ -85,6 +85,8 @@ class Participant:
         self.on_step = on_step
         self.move_s, self.dwell_s, self.poll_every = move_s, dwell_s, poll_every
         self.n = 0
+        self.ready_steps: list[int] = []
+        """The session's step count when each run became ready (its recording starts)."""
 
     def _step(self, target: np.ndarray | None) -> None:
         if target is not None:
@@ -106,6 +108,7 @@ class Participant:
                 break
             self._step(None)
         assert self.study.state == "ready", self.study.state
+        self.ready_steps.append(self.session.step_count)
 
     def run(self, stop_after_corners: int = 6) -> None:
         """One run: arm, then glide through the corners (stop early to simulate a crash)."""
@@ -281,6 +284,7 @@ class UIRun:
     labels: dict[str, str]
     bad_id_message: str
     id_after_bad: str
+    ready_steps: list[int]
 
 
 @pytest.fixture(scope="module")
@@ -370,6 +374,7 @@ def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
             labels=dict(study.labels),
             bad_id_message=bad_id_message,
             id_after_bad=id_after_bad,
+            ready_steps=p.ready_steps,
         )
     finally:
         client.close()
@@ -385,6 +390,21 @@ def _wait(pred: Any, timeout_s: float = 10.0) -> None:
             return
         time.sleep(0.005)
     raise AssertionError("timed out")
+
+
+def _rrd_steps(path: Path) -> np.ndarray:
+    """The step numbers of the alpha series in a recording."""
+    from rerun.chunk import RrdReader
+
+    from app import blueprint as bp
+
+    store = RrdReader(str(path)).stream().collect()
+    steps: list[int] = []
+    for chunk in store.stream().to_chunks():
+        if not chunk.is_static and chunk.entity_path == bp.ALPHA:
+            batch = chunk.to_record_batch()
+            steps += batch.column(bp.STEP_TIMELINE).to_pylist()
+    return np.array(steps, dtype=np.int64)
 
 
 def _trials(directory: Path) -> list[dict[str, str]]:
@@ -418,6 +438,13 @@ def test_scripted_participant_completes_a_2x1_protocol(ui_run: UIRun) -> None:
             assert 0.0 <= float(r[f"alpha_{n}"]) <= 1.0
             assert float(r[f"force_{n}_n"]) >= 0.0
         assert (ui_run.directory / r["rrd"]).stat().st_size > 10_000
+    # One recording per run, holding that run only (from the moment it was ready).
+    assert len(ui_run.ready_steps) == len(rows) == 4
+    last_end = -1
+    for r, ready in zip(rows, ui_run.ready_steps, strict=True):
+        steps = _rrd_steps(ui_run.directory / r["rrd"])
+        assert steps.min() >= ready > last_end and len(steps) > 100
+        last_end = int(steps.max())
     admittance = [r for r in rows if r["controller"] == "admittance"]
     assert all(float(r[f"alpha_{n}"]) == 0.0 for r in admittance for n in INTERVAL_NAMES)
     q_rows, _ = read_rows(ui_run.directory / "questionnaires.csv", QUESTIONNAIRE_COLUMNS)

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Developer entry point: ``python3 tasks.py demo`` and ``python3 tasks.py test``.
 
-Needs only Python 3.10+ and access to the package registry. It creates ``.venv/`` at the
+Needs only Python 3.11+ and access to the package registry. It creates ``.venv/`` at the
 repository root (reused when present), installs the project with its test extras pinned by
 ``constraints.txt`` (only when ``pyproject.toml`` or ``constraints.txt`` changed), and then runs
 
@@ -42,8 +42,9 @@ def _run(cmd: list[str | Path], **kwargs) -> int:
 
 def ensure_venv() -> None:
     """Create ``.venv`` and install the project into it unless it is up to date."""
-    if sys.version_info < (3, 10):  # noqa: UP036 (tasks.py runs on any python3)
-        sys.exit(f"cocarry needs Python >= 3.10, this is {sys.version.split()[0]}")
+    if sys.version_info < (3, 11):  # noqa: UP036 (tasks.py runs on any python3)
+        version = sys.version.split()[0]
+        sys.exit(f"cocarry needs Python >= 3.11 (as mujoco 4 and rerun-sdk 0.41 do), not {version}")
     if not PY.exists():
         print(f"creating {VENV}", flush=True)
         venv.EnvBuilder(with_pip=True).create(VENV)

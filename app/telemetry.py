@@ -254,8 +254,8 @@ def recording_name(object_name: str, controller: str, when: datetime.datetime | 
 
     Object and controller are reduced to ``[a-z0-9-]``, so no user text can steer the path.
     """
-    when = datetime.datetime.now(datetime.timezone.utc) if when is None else when
-    stamp = when.astimezone(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    when = datetime.datetime.now(datetime.UTC) if when is None else when
+    stamp = when.astimezone(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
     return f"{stamp}_{_safe_name(object_name)}_{_safe_name(controller)}.rrd"
 
 

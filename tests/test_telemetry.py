@@ -406,7 +406,7 @@ def test_unwritable_paths_give_clear_errors_and_the_session_runs(tmp_path: Path)
 def test_recording_names_are_generated_never_user_paths() -> None:
     import datetime
 
-    when = datetime.datetime(2026, 3, 4, 5, 6, 7, tzinfo=datetime.timezone.utc)
+    when = datetime.datetime(2026, 3, 4, 5, 6, 7, tzinfo=datetime.UTC)
     assert recording_name("partial", "aci", when) == "20260304T050607Z_partial_aci.rrd"
     weird = recording_name("../../etc/passwd", "a c/i\\x", when)
     assert "/" not in weird and "\\" not in weird and ".." not in weird

@@ -141,7 +141,8 @@ def test_ft_reads_hand_weight_plus_robot_share(preset: str) -> None:
     expected = np.array([-f_human[0], -f_human[1], m_hand * G + share_n])
     measured = w.ft_force_world()
     assert 0.1 * m_obj * G < share_n < 0.9 * m_obj * G  # both carry a part
-    np.testing.assert_allclose(measured, expected, rtol=0, atol=0.05 * np.linalg.norm(expected))
+    atol = 0.05 * float(np.linalg.norm(expected))
+    np.testing.assert_allclose(measured, expected, rtol=0, atol=atol)
     assert measured[2] == pytest.approx(expected[2], rel=0.05)
 
 

@@ -274,8 +274,13 @@ class SlidingWindowIntegral:
             h = self._head
             old = inc[h]
             total = self._sum
-            for c in range(self._dim):
-                total[c] -= old[c]
+            if self._dim == 3:  # unrolled: the per-step case (v_adm, v_h)
+                total[0] -= old[0]
+                total[1] -= old[1]
+                total[2] -= old[2]
+            else:
+                for c in range(self._dim):
+                    total[c] -= old[c]
             self._span -= dts[h]
             inc[h] = zero
             dts[h] = 0.0
@@ -304,12 +309,19 @@ class SlidingWindowIntegral:
         i = self._head + self._count
         if i >= cap:
             i -= cap
-        inc = tuple([x * dt for x in v])
+        total = self._sum
+        if self._dim == 3:  # unrolled: the per-step case (v_adm, v_h); same arithmetic
+            x, y, z = v
+            inc = (x * dt, y * dt, z * dt)
+            total[0] += inc[0]
+            total[1] += inc[1]
+            total[2] += inc[2]
+        else:
+            inc = tuple([x * dt for x in v])
+            for c in range(self._dim):
+                total[c] += inc[c]
         inc_buf[i] = inc
         self._dts[i] = dt
-        total = self._sum
-        for c in range(self._dim):
-            total[c] += inc[c]
         self._span += dt
         self._count += 1
         if self._span - self._dts[self._head] >= self._window:

@@ -256,9 +256,9 @@ class Session:
             for i in range(3, 9)
         ]
         self._arm_range = self.model.jnt_range[arm_joints].copy()
-        # Cached views of data.warning[i]: iterating ``data.warning`` builds wrappers
-        # (≈ 250 µs per step here); reading ``.number`` of a cached one costs ≈ 0.2 µs.
-        self._warn_stats = [self.data.warning[i] for i in range(len(self.data.warning))]
+        # A live int32 view of every warning counter: iterating ``data.warning`` builds
+        # wrappers (≈ 250 µs per step here), each ``data.warning[i].number`` costs ≈ 1.5 µs.
+        self._warn_number = self.data.warning.number
         self._warn0 = self._warning_counts()
         self._bind_step_views()
 
@@ -392,9 +392,11 @@ class Session:
         self.notice_count += 1
 
     def _apply_commands(self) -> None:
-        while True:
+        q = self._queue
+        # (Most steps have no command: empty() costs 0.1 µs, a raised queue.Empty 1.6 µs.)
+        while not q.empty():
             try:
-                c = self._queue.get_nowait()
+                c = q.get_nowait()
             except queue.Empty:
                 return
             try:
@@ -618,16 +620,26 @@ class Session:
 
     def _warning_counts(self) -> list[int]:
         """MuJoCo's warning counters (``data.warning[i].number``), one per warning type."""
-        return [w.number for w in self._warn_stats]
+        return self._warn_number.tolist()
 
     def _check_divergence(self) -> None:
-        warn = self._warning_counts()
-        # A sum is finite iff every element is (barring overflow near 1e308, diverged anyway);
-        # the max speed is NaN when any speed is, which fails the comparison too.
-        vmax = float(np.maximum.reduce(np.abs(self._v_qvel, out=self._abs_qvel)))
-        finite = math.isfinite(np.add.reduce(self._v_qpos))
-        bad = not (finite and vmax <= self.params.divergence_speed)
-        if bad or any(n > n0 for n, n0 in zip(warn, self._warn0, strict=True)):
+        warn = self._warn_number.tolist()
+        # q·q is finite iff every element is (barring |q| > 1e154, diverged anyway), and
+        # q̇·q̇ <= v² bounds every |q̇_i| by v (one BLAS dot each, ≈ 2x cheaper than a ufunc
+        # reduction); only above that is the largest |q̇_i| computed. NaN fails every test.
+        lim = self.params.divergence_speed
+        qvel = self._v_qvel
+        v2 = qvel.dot(qvel)
+        if v2 <= lim * lim:
+            vmax = math.sqrt(v2)  # an upper bound of max |q̇_i|, within the limit
+        else:
+            vmax = float(np.maximum.reduce(np.abs(qvel, out=self._abs_qvel)))
+        finite = math.isfinite(self._v_qpos.dot(self._v_qpos))
+        bad = not (finite and vmax <= lim)
+        new_warning = warn != self._warn0 and any(
+            n > n0 for n, n0 in zip(warn, self._warn0, strict=True)
+        )
+        if bad or new_warning:
             new = np.array(warn) - np.array(self._warn0)
             names = [mujoco.mjtWarning(i).name for i in np.flatnonzero(new > 0)]
             if not (finite and math.isfinite(vmax)):

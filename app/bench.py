@@ -307,16 +307,19 @@ def _bench_preset(session: Session, cfg: BenchConfig) -> dict[str, Any]:
     return out_stats
 
 
-def _rtf(session: Session, sim_s: float) -> float:
-    """Headless real-time factor: simulated / wall time over ``sim_s`` of the scripted motion."""
+def _rtf(session: Session, sim_s: float) -> tuple[float, float]:
+    """Headless real-time factor over ``sim_s`` of the scripted motion: simulated / wall time,
+    and simulated / CPU time of this thread (what one free core would give)."""
     p0 = session.world.human_hand_pos()
     n = round(sim_s / session.control_dt_s)
     k0 = session.step_count
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for k in range(n):
         _drive(session, p0, k0 + k)
         session.step()
-    return n * session.control_dt_s / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+    sim = n * session.control_dt_s
+    return sim / wall, sim / max(cpu, 1e-9)
 
 
 def _rope(n_segments: int) -> ObjectParams:
@@ -623,6 +626,9 @@ def _ratios_and_targets(report: dict[str, Any]) -> None:
     for key in ("rigid", "partial", "rope_n40"):
         if isinstance(rtf.get(key), float):
             add(f"rtf.{key}", rtf[key], TARGETS[f"rtf_{key}"], False)
+    for key in ("rigid", "partial", "rope_n40"):
+        if isinstance(rtf.get("cpu", {}).get(key), float):
+            add(f"rtf_cpu.{key}", rtf["cpu"][key], TARGETS[f"rtf_{key}"], False)
     sw = report.get("switch", {})
     if "object_preset_max_us" in sw:
         add("switch.object_preset_max_ms", sw["object_preset_max_us"] / 1e3,
@@ -649,7 +655,10 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
       ``peer_plain`` (``PlainMinkWholeBody.compute`` + set-points + ``mj_step``); ``state``
       (``resets``, ``safety_state``, ``qp_ok``, ``nq`` at the end: the run was a normal one).
     * ``chain.rope_n<N>``: stats of ``mj_step`` with a rope of N = 10, 20, 40 segments.
-    * ``rtf.<preset>`` and ``rtf.rope_n40``: headless real-time factor at 500 Hz [-].
+    * ``rtf.<preset>`` and ``rtf.rope_n40``: headless real-time factor at 500 Hz [-]
+      (simulated / wall time); ``rtf.cpu.<same keys>``: simulated / CPU time of the stepping
+      thread (the wall figure on a free core; on a loaded machine the wall one is lower);
+      ``rtf.rope_n40_nq``.
     * ``switch``: stats ``object_preset`` (rigid/partial/rope, a runtime parameter change),
       ``object_preset_max_us``, ``controller`` (aci <-> admittance), ``object_rebuild``
       (a rope of another segment count: the model is rebuilt).
@@ -698,16 +707,16 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
         return out
 
     def rtfs() -> dict[str, Any]:
-        out: dict[str, Any] = {}
+        out: dict[str, Any] = {"cpu": {}}
         for preset in PRESET_NAMES:
             say(f"real-time factor: {preset}")
             session = sessions.get(preset) or _session(preset, cfg)
-            out[preset] = _rtf(session, cfg.rtf_sim_s)
+            out[preset], out["cpu"][preset] = _rtf(session, cfg.rtf_sim_s)
         say("real-time factor: rope with 40 segments")
         rope40 = sessions.get("rope") or _session("rope", cfg)
         rope40.submit(cmd.SetObject(_rope(40)))  # type: ignore[arg-type]  (see _bench_switches)
         rope40.step()
-        out["rope_n40"] = _rtf(rope40, cfg.rtf_sim_s)
+        out["rope_n40"], out["cpu"]["rope_n40"] = _rtf(rope40, cfg.rtf_sim_s)
         out["rope_n40_nq"] = int(rope40.model.nq)
         return out
 
@@ -806,10 +815,16 @@ def format_report(report: dict[str, Any]) -> str:
         + "".join(f"{breakdown.get(n, {}).get('rest_us', math.nan):>18.1f}" for n in names)
     )
     rtf = report.get("rtf", {})
+    rtf_cpu = rtf.get("cpu", {})
     lines.append(
-        f"{'headless RTF @ 500 Hz':<{w0}s}"
+        f"{'headless RTF @ 500 Hz (wall)':<{w0}s}"
         + "".join(f"{rtf.get(n, math.nan):>18.1f}" for n in names)
         + (f"   rope N=40: {rtf['rope_n40']:.1f}" if isinstance(rtf.get("rope_n40"), float) else "")
+    )
+    lines.append(
+        f"{'headless RTF (sim / CPU time)':<{w0}s}"
+        + "".join(f"{rtf_cpu.get(n, math.nan):>18.1f}" for n in names)
+        + (f"   rope N=40: {rtf_cpu['rope_n40']:.1f}" if "rope_n40" in rtf_cpu else "")
     )
     lines.append("")
     chain = report.get("chain", {})
@@ -882,8 +897,19 @@ class Bench:
         if self.json is not None:
             path = Path(self.json)
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(report, indent=2, allow_nan=True) + "\n")
+            path.write_text(json.dumps(_finite(report), indent=2, allow_nan=False) + "\n")
         return 0
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with NaN/inf floats as None (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:

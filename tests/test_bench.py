@@ -54,7 +54,7 @@ def test_every_section_is_present_and_well_formed(report: dict) -> None:
         for key in keys:
             assert _is_stats(entry[key], TINY.cycle_steps), (preset, key, entry[key])
         assert entry["state"]["resets"] == 0 and entry["state"]["qp_ok"]
-        assert report["rtf"][preset] > 0.0
+        assert report["rtf"][preset] > 0.0 and report["rtf"]["cpu"][preset] > 0.0
     assert set(report["chain"]) == {f"rope_n{n}" for n in TINY.segment_counts}
     assert all(_is_stats(e, TINY.chain_steps) for e in report["chain"].values())
     assert report["rtf"]["rope_n40"] > 0.0 and report["rtf"]["rope_n40_nq"] > 0

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import html
 import importlib.resources
 import logging
 import math
@@ -455,6 +456,21 @@ class _RenderStats:
 def _xyz(p: Any) -> tuple[float, float, float]:
     x, y, z = (float(v) for v in np.asarray(p, dtype=float).reshape(3))
     return (x, y, z)
+
+
+def _fixed_height_markdown(lines: Sequence[str]) -> str:
+    """Markdown of ``lines`` that never wraps: one row per line, whatever their lengths.
+
+    The status block sits above the panel's controls and changes four times a second; if a
+    line wrapped (e.g. when the RTF warning comes and goes), every control below it would jump
+    by a row under the user's pointer (and under playwright's clicks, which then hit the row
+    around the dropdown instead). Too long a line is clipped; the full text is the tooltip.
+    """
+    tooltip = html.escape(" | ".join(line.replace("**", "") for line in lines), quote=True)
+    body = "  \n".join(lines)
+    return (
+        f'<div title="{tooltip}" style="white-space: nowrap; overflow: hidden">\n\n{body}\n\n</div>'
+    )
 
 
 def _arrow(start: np.ndarray, vec: np.ndarray, scale: float, min_len_m: float) -> np.ndarray:
@@ -993,7 +1009,7 @@ class DemoUI:
         auto = int(getattr(snap, "auto_resets", 0))
         if auto:  # divergences and failed steps the session recovered from by itself
             lines[1] += f" · ⚠ **auto-resets** {auto}"
-        text = "  \n".join(lines)
+        text = _fixed_height_markdown(lines)
         if self.status.content != text:
             self.status.content = text
 

@@ -9,6 +9,7 @@ failure. Never ``playwright install``: the browser is the system's ``/usr/bin/ch
 from __future__ import annotations
 
 import io
+import itertools
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -106,6 +107,37 @@ def test_clicking_reset_reaches_the_server(browser: Browser) -> None:
     reset = browser.page.get_by_role("button", name="Reset")
     reset.click(timeout=REACH_TIMEOUT_S * 1000)
     _wait(lambda: browser.session.latest().resets > before, "the reset to reach the session")
+
+
+def test_the_panel_does_not_jump_when_the_status_line_changes(browser: Browser) -> None:
+    """The status block above the controls changes 4 times a second; when a line of it wrapped
+    (the RTF warning coming and going on a loaded machine), every control below jumped by a
+    row, and clicks on the Object dropdown hit the row around it ("<div> intercepts pointer
+    events") until they timed out. Make the warning flip on every status update and check
+    that the dropdown stays where it is."""
+    ui = browser.demo.ui
+    requested = itertools.cycle([0.0, 1e3])  # requested speed: RTF warning off, on, off, ...
+    dropdown = browser.page.get_by_label("Object", exact=True)
+    ys: list[float] = []
+    ui._speed_factor = lambda: next(requested)  # type: ignore[method-assign]
+    try:
+        seen: set[bool] = set()
+        changes: set[str] = set()
+
+        def flipped_a_few_times() -> bool:
+            text = ui.status.content
+            seen.add("slower than requested" in text)
+            changes.add(text)
+            box = dropdown.bounding_box()
+            if box is not None:
+                ys.append(box["y"])
+            return len(seen) == 2 and len(changes) >= 4 and len(ys) >= 4
+
+        _wait(flipped_a_few_times, "the RTF warning to come and go")
+    finally:
+        del ui._speed_factor
+    assert len(ys) >= 4
+    assert max(ys) - min(ys) < 1.0, sorted(set(ys))
 
 
 def test_selecting_rope_reaches_the_session(browser: Browser) -> None:

@@ -18,6 +18,7 @@ from typing import Annotated, Any, Literal, Union
 import tyro
 
 from app.session import SessionParams
+from app.study_mode import StudyModeParams
 
 __all__ = ["Demo", "main"]
 
@@ -46,7 +47,10 @@ class Demo:
     """Where the panel's Record toggle writes (generated names, never user text)."""
     study: Path | None = None
     """Run the paper's user-study protocol with real participants, writing into this
-    directory (trials.csv, questionnaires.csv, one .rrd per trial)."""
+    directory (trials.csv, questionnaires.csv, one .rrd per trial). The controllers are
+    shown only as A/B, so the general rerun telemetry is off in study mode."""
+    study_params: StudyModeParams = dataclasses.field(default_factory=StudyModeParams)
+    """Study protocol: repetitions, order, object, questionnaire options."""
     session: SessionParams = dataclasses.field(default_factory=SessionParams)
     """Object, controller and every control-law parameter."""
 
@@ -60,6 +64,17 @@ class Demo:
             )
         from app.demo import run_demo
 
+        if self.study is not None:
+            from app.study_ui import run_study_demo
+
+            return run_study_demo(
+                self.study,
+                host=self.host,
+                port=self.port,
+                params=self.session,
+                study=self.study_params,
+                render_hz=self.render_hz,
+            )
         telemetry = None
         if self.rerun != "off" or self.record is not None:
             from app.telemetry import TelemetryParams
@@ -77,7 +92,6 @@ class Demo:
             render_hz=self.render_hz,
             telemetry=telemetry,
             record=self.record,
-            study=self.study,
         )
 
 

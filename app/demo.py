@@ -113,7 +113,6 @@ def run_demo(
     render_hz: float = 30.0,
     telemetry: TelemetryParams | None = None,
     record: str | Path | None = None,
-    study: str | Path | None = None,
 ) -> int:
     """Run the demo until Ctrl-C; prints the URL. Returns the exit status.
 
@@ -125,7 +124,6 @@ def run_demo(
         render_hz: Render rate [Hz].
         telemetry: Rerun telemetry (live mode, recordings directory); None: no rerun at all.
         record: Record the run to this ``.rrd`` file from the start.
-        study: Run the study protocol (``app.study_mode``), writing into this directory.
     """
     demo = start_demo(host=host, port=port, params=params, speed=speed, render_hz=render_hz)
     panel = None
@@ -144,11 +142,6 @@ def run_demo(
                     print(f"cocarry demo: rerun web viewer at {panel.telemetry.viewer_url}")
                 if panel.telemetry.recording_path is not None:
                     print(f"cocarry demo: recording to {panel.telemetry.recording_path}")
-        if study is not None:
-            from app.study_mode import attach_study
-
-            attach_study(demo, study)
-            print(f"cocarry demo: study mode, writing into {study}")
         print(f"cocarry demo: open {demo.url} in a browser (Ctrl-C to stop)", flush=True)
         stop = threading.Event()
         while not stop.wait(1.0):

@@ -425,9 +425,9 @@ class PoseVelocityTask(mink.Task):
         phi = self._err_r
         mujoco.mju_quat2Vel(phi, self._quat_err, 1.0)
         jrinv = inverse_right_jacobian_so3(phi, out=self._jrinv)
-        np.matmul(jrinv, self.jacr, out=self._jac_rot)
+        np.dot(jrinv, self.jacr, out=self._jac_rot)
         self._ff_v[:] = self._tw_v
-        np.matmul(self._jrinv_T, self._tw_w, out=self._ff_w)
+        np.dot(self._jrinv_T, self._tw_w, out=self._ff_w)
 
     def pose_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Pose error e = [p_d - p; rotvec(R_d Rᵀ)] [m, rad], Shape (6,), world frame."""
@@ -576,7 +576,8 @@ class WholeBodyController:
         self._w1_col = self._w1[:, None]
 
         # Work buffers, and views into them and into the task's buffers (made once: a view
-        # costs as much as a small ufunc call).
+        # costs as much as a small ufunc call). Products use np.dot(..., out=): for these
+        # sizes its dispatch costs about half of np.matmul's (same BLAS results).
         task = self.pose_task
         self._cfg_data = self.configuration.data
         self._cfg_qpos = self._cfg_data.qpos
@@ -666,12 +667,12 @@ class WholeBodyController:
 
         # QP in Δq = q̇ dt, as mink builds it: H = Jᵀ W1 J + k² W2, f = -Jᵀ W1 dt (ẋ_ff + K e).
         WJ = np.multiply(self._w1_col, J, out=self._WJ)
-        H = np.matmul(self._JT, WJ, out=self._H)
+        H = np.dot(self._JT, WJ, out=self._H)
         self._H_diag += np.multiply(self._w2, k * k, out=self._k2w2)
         r = np.multiply(self._K, task.error, out=self._r)
         r += task.xdot_ff
         r *= -dt
-        f = np.matmul(r, WJ, out=self._f)
+        f = np.dot(r, WJ, out=self._f)
 
         # Box bounds on Δq: VelocityLimit ∩ ConfigurationLimit.
         if dt != self._bounds_dt:
@@ -712,7 +713,7 @@ class WholeBodyController:
         """w = sqrt(det(J_a J_aᵀ)) as the product of the Cholesky diagonal (0 if singular)."""
         np.copyto(self._J_a_p, self._jacp_arm)
         np.copyto(self._J_a_r, self._jacr_arm)
-        A = np.matmul(self._J_a, self._J_aT, out=self._AAt)
+        A = np.dot(self._J_a, self._J_aT, out=self._AAt)
         if mujoco.mju_cholFactor(A, 0.0) < 6:
             return 0.0
         return math.prod(self._AAt_diag.tolist())
@@ -735,13 +736,13 @@ class WholeBodyController:
             return np.zeros(_NV), 1.0
         # Fast path: J⁺J q̇_0 = Jᵀ (J Jᵀ)⁻¹ J q̇_0 by Cholesky (MuJoCo's, in C), accepted only
         # if J n is round-off small; otherwise (rank-deficient or ill-conditioned J) the SVD.
-        JJt = np.matmul(J, self._JT, out=self._JJt)
+        JJt = np.dot(J, self._JT, out=self._JJt)
         if mujoco.mju_cholFactor(JJt, 0.0) == 6:
-            y = np.matmul(J, qdot0, out=self._y6)
+            y = np.dot(J, qdot0, out=self._y6)
             mujoco.mju_cholSolve(self._x6, JJt, y)
-            n = np.matmul(self._x6, J, out=self._n)
+            n = np.dot(self._x6, J, out=self._n)
             np.subtract(qdot0, n, out=n)
-            residual = max(map(abs, np.matmul(J, n, out=self._Jn).tolist()))
+            residual = max(map(abs, np.dot(J, n, out=self._Jn).tolist()))
             J_max = float(np.abs(J, out=self._absJ).max())
             if residual <= 1e-12 * J_max * q0_max:
                 return _scale_into_box(qdot_task, n, lb, ub, dt)

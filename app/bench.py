@@ -20,11 +20,14 @@ shared machine):
 * (full run only) the interactive demo: real-time runner + 30 Hz render thread + one client +
   a rerun recording, for its real-time factor, render rate and process CPU.
 
-Per-step costs are measured *interleaved on the same states*: each preset runs a session on a
-scripted hand motion; after every ``Session.step`` the physics step, the controller, the QP,
-the ACI update and the peers are timed on copies of that state (a copy of ``MjData``, clones
-of the controllers), so drifting load on a shared machine affects all of them alike. Timings
-are medians and 95th percentiles after a warm-up. The JSON keys are documented in
+Per-step costs are measured *on the same states, in blocks*: each preset runs a session on a
+scripted hand motion, 50 consecutive ``Session.step`` calls at a time, saving each step's
+physics state and sensor readings; then the physics step, the ACI update, the whole-body
+controller, the bare QP and the peers are each timed in their own tight loop over those 50
+states (a scratch ``MjData`` set to each state, clones of the controllers). Each routine runs
+hot, as in a real loop (copying a whole ``MjData`` between timed calls evicted the caches and
+added ~40 % to everything), and blocks of ~0.1 s share the drifting load of a shared machine.
+Timings are medians and 95th percentiles after a warm-up. The JSON keys are documented in
 :func:`run_bench`.
 """
 
@@ -219,8 +222,20 @@ def _physics(model: mujoco.MjModel, data: mujoco.MjData, n: int) -> None:
 
 
 # ---------------------------------------------------------------------------- per preset
+_BLOCK = 50
+"""Control steps per measurement block (see :func:`_bench_preset`)."""
+
+
 def _bench_preset(session: Session, cfg: BenchConfig) -> dict[str, Any]:
-    """Interleaved per-step timings of one session on the scripted motion."""
+    """Per-step timings of one session on the scripted motion, in blocks.
+
+    Each block runs ``_BLOCK`` consecutive ``Session.step`` calls (timed; the physics state,
+    sensor readings and MoCap output are saved after each, a small copy), then replays those
+    states through each measured routine in its own tight loop: ``mj_step`` on a scratch
+    ``MjData`` set to each state, the ACI clones, the whole-body controller and its bare QP,
+    and the two peers. Every routine thus runs hot, as in a real loop, and blocks of ~0.1 s
+    keep a drifting machine load common to all of them.
+    """
     dt = session.control_dt_s
     n_sub = round(dt / session.model.opt.timestep)
     robot = session.robot_model
@@ -232,70 +247,105 @@ def _bench_preset(session: Session, cfg: BenchConfig) -> dict[str, Any]:
     wrench = copy.deepcopy(session.wrench)
     controller = copy.deepcopy(session.controller)
     p0 = session.world.human_hand_pos()
-    scratch = mujoco.MjData(session.model)
     servo = ArmServo.from_model(session.model)
-    keys = ("full", "mj_step", "qp", "whole_body", "aci", "wrench", "peer", "peer_plain")
+    keys = (
+        "full",
+        "mj_step",
+        "qp",
+        "whole_body",
+        "aci",
+        "wrench",
+        "peer",
+        "peer_plain",
+        "mj_step_in_peer",
+    )
     t: dict[str, list[float]] = {k: [] for k in keys}
     clock = time.perf_counter
     qp_tol = wb_params.qp_primal_tol
-    for k in range(cfg.warmup_steps + cfg.cycle_steps):
-        keep = k >= cfg.warmup_steps
-        _drive(session, p0, k)
-        t0 = clock()
-        session.step()
-        t_full = clock() - t0
-        m, d, ids = session.model, session.data, session.ids
-        q = d.qpos[ids.robot_qpos_adr]
-        # ACI update on clones fed with this step's readings.
-        f_site = d.sensordata[ids.ft_force_adr : ids.ft_force_adr + 3].copy()
-        R_world_ft = d.site_xmat[ids.site_ft].reshape(3, 3).copy()
-        v_h = np.array(session.mocap.v_measured)
-        t0 = clock()
-        f_h = wrench.update(f_site, R_world_ft)
-        t1 = clock()
-        ref = controller.update(f_h, v_h, dt)
-        t2 = clock()
-        t_wrench, t_aci = t1 - t0, t2 - t0
-        # Whole-body controller and its bare QP solve (same arguments as inside compute).
-        t0 = clock()
-        res = wbc.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
-        t_wbc = clock() - t0
-        H, f, ub, lb = wbc._H.copy(), wbc._f.copy(), wbc._ub.copy(), wbc._lb.copy()
-        A, sense = wbc._A, wbc._sense.copy()
-        t0 = clock()
-        daqp.solve(H, f, A, ub, lb, sense, primal_tol=qp_tol)
-        t_qp = clock() - t0
-        # Physics alone, on a copy of the state.
-        mujoco.mj_copyData(scratch, m, d)
-        t0 = clock()
-        _physics(m, scratch, n_sub)
-        t_mj = clock() - t0
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    total = cfg.warmup_steps + cfg.cycle_steps
+    k = 0
+    while k < total:
+        nb = min(_BLOCK, total - k)
+        m = session.model
+        ids = session.ids
+        scratch = mujoco.MjData(m)
+        states = np.zeros((nb, mujoco.mj_stateSize(m, spec)))
+        inputs = []
+        b: dict[str, list[float]] = {key: [] for key in keys}
+        for j in range(nb):
+            _drive(session, p0, k + j)
+            t0 = clock()
+            session.step()
+            b["full"].append(clock() - t0)
+            d = session.data
+            if session.model is not m:  # rebuilt by an automatic reset: drop this block
+                break
+            mujoco.mj_getState(m, d, states[j], spec)
+            a = ids.ft_force_adr
+            inputs.append(
+                (
+                    d.sensordata[a : a + 3].copy(),
+                    d.site_xmat[ids.site_ft].copy(),
+                    np.array(session.mocap.v_measured),
+                    d.qpos[ids.robot_qpos_adr],
+                )
+            )
+        if len(inputs) < nb:
+            k += nb
+            continue
+        # Physics alone.
+        for j in range(nb):
+            mujoco.mj_setState(m, scratch, states[j], spec)
+            t0 = clock()
+            _physics(m, scratch, n_sub)
+            b["mj_step"].append(clock() - t0)
+        # ACI update on clones fed with the recorded readings.
+        refs = []
+        for f_site, R_world_ft, v_h, _ in inputs:
+            t0 = clock()
+            f_h = wrench.update(f_site, R_world_ft)
+            t1 = clock()
+            refs.append(controller.update(f_h, v_h, dt))
+            t2 = clock()
+            b["wrench"].append(t1 - t0)
+            b["aci"].append(t2 - t0)
+        # Whole-body controller and its bare QP solve (the same arguments as inside compute).
+        for (_, _, _, q), ref in zip(inputs, refs, strict=True):
+            t0 = clock()
+            wbc.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
+            b["whole_body"].append(clock() - t0)
+            H, f, ub, lb = wbc._H.copy(), wbc._f.copy(), wbc._ub.copy(), wbc._lb.copy()
+            sense = wbc._sense.copy()
+            t0 = clock()
+            daqp.solve(H, f, wbc._A, ub, lb, sense, primal_tol=qp_tol)
+            b["qp"].append(clock() - t0)
         # Peer 1: mink's examples (solve_ik, integrate, set-points) + mj_step.
-        mujoco.mj_copyData(scratch, m, d)
-        t0 = clock()
-        vel = peer.step(q, ref.p_world_d, ref.quat_wxyz_d, dt)
-        scratch.ctrl[ids.robot_actuators[:3]] = vel[:3]
-        scratch.ctrl[ids.robot_actuators[3:]] = peer.configuration.q[3:]
-        _physics(m, scratch, n_sub)
-        t_peer = clock() - t0
+        for j, ((_, _, _, q), ref) in enumerate(zip(inputs, refs, strict=True)):
+            mujoco.mj_setState(m, scratch, states[j], spec)
+            t0 = clock()
+            vel = peer.step(q, ref.p_world_d, ref.quat_wxyz_d, dt)
+            scratch.ctrl[ids.robot_actuators[:3]] = vel[:3]
+            scratch.ctrl[ids.robot_actuators[3:]] = peer.configuration.q[3:]
+            t1 = clock()
+            _physics(m, scratch, n_sub)
+            t2 = clock()
+            b["peer"].append(t2 - t0)
+            b["mj_step_in_peer"].append(t2 - t1)
         # Peer 2: the plain mink formulation of our controller + servo set-points + mj_step.
-        mujoco.mj_copyData(scratch, m, d)
-        t0 = clock()
-        out = plain.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
-        scratch.ctrl[ids.robot_actuators[:3]] = out.qdot[:3]
-        scratch.ctrl[ids.robot_actuators[3:]] = servo.ctrl(q[3:] + out.qdot[3:] * dt, out.qdot[3:])
-        _physics(m, scratch, n_sub)
-        t_plain = clock() - t0
-        del res
-        if keep:
-            t["full"].append(t_full)
-            t["mj_step"].append(t_mj)
-            t["qp"].append(t_qp)
-            t["whole_body"].append(t_wbc)
-            t["aci"].append(t_aci)
-            t["wrench"].append(t_wrench)
-            t["peer"].append(t_peer)
-            t["peer_plain"].append(t_plain)
+        for j, ((_, _, _, q), ref) in enumerate(zip(inputs, refs, strict=True)):
+            mujoco.mj_setState(m, scratch, states[j], spec)
+            t0 = clock()
+            out = plain.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
+            qd = out.qdot
+            scratch.ctrl[ids.robot_actuators[:3]] = qd[:3]
+            scratch.ctrl[ids.robot_actuators[3:]] = servo.ctrl(q[3:] + qd[3:] * dt, qd[3:])
+            _physics(m, scratch, n_sub)
+            b["peer_plain"].append(clock() - t0)
+        skip = max(0, cfg.warmup_steps - k)
+        for key in keys:
+            t[key].extend(b[key][skip:])
+        k += nb
     out_stats: dict[str, Any] = {key: stats(v) for key, v in t.items()}
     snap = session.latest()
     out_stats["state"] = {
@@ -652,6 +702,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
       ``qp`` (the bare ``daqp.solve`` call), ``whole_body`` (``WholeBodyController.compute``),
       ``aci`` (wrench pipeline + collaborative controller update), ``wrench`` (its wrench
       part), ``peer`` (mink's examples: ``solve_ik`` + set-points + ``mj_step``),
+      ``mj_step_in_peer`` (the physics part of ``peer``: ``mj_step`` right after Python
+      control code, with colder caches than in the ``mj_step`` loop),
       ``peer_plain`` (``PlainMinkWholeBody.compute`` + set-points + ``mj_step``); ``state``
       (``resets``, ``safety_state``, ``qp_ok``, ``nq`` at the end: the run was a normal one).
     * ``chain.rope_n<N>``: stats of ``mj_step`` with a rope of N = 10, 20, 40 segments.
@@ -782,12 +834,13 @@ def format_report(report: dict[str, Any]) -> str:
         f"{mach['load_avg'][0]:.1f} -> {mach.get('load_avg_after', [math.nan])[0]:.1f}, "
         f"python {mach['python']}, mujoco {v['mujoco']}, mink {v['mink']}, daqp {v['daqp']}",
         "",
-        "per control step, median / p95 [us]  (interleaved on the same states)",
+        "per control step, median / p95 [us]  (same states, blocks of 50 steps)",
     ]
     presets = report.get("presets", {})
     names = [n for n in PRESET_NAMES if n in presets and "error" not in presets[n]]
     rows = [
         ("mj_step (physics)", "mj_step"),
+        ("  mj_step after solve_ik (peer)", "mj_step_in_peer"),
         ("bare QP (daqp.solve)", "qp"),
         ("whole-body compute", "whole_body"),
         ("ACI update (wrench+adm+ref)", "aci"),

@@ -48,6 +48,7 @@ def test_every_section_is_present_and_well_formed(report: dict) -> None:
         assert "error" not in report[name], (name, report[name])
     assert "interactive" not in report  # interactive_s = 0 skips it
     keys = ("full", "mj_step", "qp", "whole_body", "aci", "wrench", "peer", "peer_plain")
+    keys += ("mj_step_in_peer",)
     assert set(report["presets"]) == set(PRESET_NAMES)
     for preset in PRESET_NAMES:
         entry = report["presets"][preset]

@@ -47,7 +47,7 @@ def test_soak_fails_on_a_check() -> None:
     from app.soak import SoakReport
 
     report = SoakReport(minutes=1.0, seed=0, clients=0, rss_baseline_mb=100.0, rss_final_mb=110.0)
-    assert not report.ok, summary
+    assert not report.ok, report.summary()
     assert "memory growth < 5 % FAILED" in report.summary()
     report.rss_final_mb = 101.0
     report.nan_states = 1

@@ -176,7 +176,7 @@ class SafetyMonitor:
         p = self._params
         self._qmax = np.array(p.max_joint_speed_rad_s, dtype=float)
         self._amax = np.array(p.stop_decel_joint_rad_s2, dtype=float)
-        self._qmax_list = [float(v) for v in p.max_joint_speed_rad_s]
+        self._qmax_list = [float(v) for v in self._qmax]
 
     @property
     def params(self) -> SafetyParams:
@@ -221,8 +221,8 @@ class SafetyMonitor:
         ``c`` is ``cmd.tolist()`` when the caller has it (the scalar work runs on floats).
         """
         p = self._params
-        if c is None:
-            c = cmd.tolist()
+        c = cmd.tolist() if c is None else c
+        assert c is not None
         s = 1.0
         why = ""
         vb = math.hypot(c[0], c[1])

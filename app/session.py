@@ -105,12 +105,18 @@ class WorkspaceBox:
     max_step_m: float = 0.6
     """Largest distance of a new target from the current hand position [m]: a human arm
     cannot be dragged further in one gizmo update, so further targets are pulled in."""
+    max_speed_m_s: float = 3.0
+    """Fastest the target moves to a new set-point [m/s] (a hand is not faster): a gizmo
+    update further away is reached at this speed, not in one step. Jumps of up to 0.6 m at
+    20 Hz made the rope diverge 6 times in 10 s here; at 3 m/s it did not (default arm)."""
 
     def __post_init__(self) -> None:
         if not all(lo < hi for lo, hi in zip(self.lower, self.upper, strict=True)):
             raise ValueError(f"workspace lower {self.lower} must be below upper {self.upper}")
         if not self.max_step_m > 0:
             raise ValueError(f"max_step_m must be > 0, got {self.max_step_m}")
+        if not (math.isfinite(self.max_speed_m_s) and self.max_speed_m_s > 0):
+            raise ValueError(f"max_speed_m_s must be in (0, inf) [m/s], got {self.max_speed_m_s}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,8 +139,9 @@ class SessionParams:
         workspace: Allowed region for the hand target.
         divergence_speed: Bound on every joint speed ``|qvel|`` [m/s, rad/s] above which the
             physics counts as diverged (reset). Wild drags reach ≈ 31 rad/s on the rope's
-            hinges and ≈ 5 m/s elsewhere; a huge force (1e6 N on the hand) gives ≈ 2000 m/s
-            in one step, long before MuJoCo's own bad-acceleration warning.
+            hinges and ≈ 5 m/s elsewhere, a stiff (3000 N/m) barely damped arm up to 270 rad/s
+            on the partial strip (finite, no MuJoCo warning); a huge force (1e6 N on the
+            hand) gives ≈ 4800 rad/s in one step, long before MuJoCo's own warning.
     """
 
     object: Annotated[str, tyro.conf.arg(prefix_name=False, metavar="{rigid,partial,rope}")] = (
@@ -152,7 +159,7 @@ class SessionParams:
     human: HumanArmParams = dataclasses.field(default_factory=HumanArmParams)
     mocap: MocapParams = dataclasses.field(default_factory=MocapParams)
     workspace: WorkspaceBox = dataclasses.field(default_factory=WorkspaceBox)
-    divergence_speed: float = 200.0
+    divergence_speed: float = 1000.0
 
     def __post_init__(self) -> None:
         if self.object not in PRESET_NAMES:
@@ -218,6 +225,8 @@ class Session:
         self._hold_until_t = -1.0
         self._tare_from_t = -1.0
         self._clamp_notice_t = -math.inf
+        self._goal: np.ndarray | None = None
+        """Where the hand target is heading (None: there already), see ``max_speed_m_s``."""
         self._bind_world()
         self.reset(count=False)
 
@@ -334,6 +343,7 @@ class Session:
         # The reset tared the sensor itself: a runtime tare still pending (e.g. from an object
         # switch just before) would otherwise hold the robot until its old deadline.
         self._cancel_retare()
+        self._goal = None  # the settled target is the one to hold
 
     def _hold_robot(self) -> None:
         """Zero base velocity; arm servos hold ``q_des``."""
@@ -483,7 +493,22 @@ class Session:
                     f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) -> "
                     f"({q[0]:.2f}, {q[1]:.2f}, {q[2]:.2f}) m"
                 )
-        self.world.set_human_target(q)
+        self._goal = q
+
+    def _track_goal(self) -> None:
+        """Move the hand target towards ``_goal`` by at most ``max_speed_m_s`` per second."""
+        goal = self._goal
+        if goal is None:
+            return
+        current = self.world.human_target
+        offset = goal - current
+        dist = math.sqrt(float(offset @ offset))
+        step = self.params.workspace.max_speed_m_s * self.control_dt_s
+        if dist <= step:
+            self.world.set_human_target(goal)
+            self._goal = None
+        else:
+            self.world.set_human_target(current + offset * (step / dist))
 
     def _cancel_retare(self) -> None:
         """Forget a pending runtime tare (its hold and any samples collected so far)."""
@@ -551,6 +576,7 @@ class Session:
             self._apply_commands()
             if self._paused:
                 return
+            self._track_goal()
             self._control()
             self.world.step(self._n_substeps)
             self.step_count += 1

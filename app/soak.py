@@ -17,8 +17,11 @@ a booth for ``minutes`` of wall time:
   them at a time leaves (politely or by dropping the socket, sometimes mid-drag) and a new
   one joins.
 
-Before the measured part a warm-up visits every object and controller once and rotates the
-recording, so that lazy allocations are not counted as growth. Every second the soak reads
+Before the memory baseline is taken, a warm-up visits every object and controller once and
+soaks at random for ``warmup_fraction`` of the run (at most ``warmup_max_minutes``), and the
+recording is rotated, so that first-use allocations are not counted as growth; the final RSS
+is taken after the last recording is closed (an open rerun file holds memory that grows
+with what was written to it). Every second the soak reads
 the session's step log (each control step is checked for non-finite values), the process'
 RSS and the runner's health. At the end it prints the figures (steps, exceptions, NaN
 states, automatic resets, control deadline misses, peak and final RSS, recordings) and
@@ -356,10 +359,17 @@ class SoakReport:
     connects: int = 0
     disconnects: int = 0
     mid_drag_disconnects: int = 0
+    warmup_s: float = 0.0
+    """Random soaking before the memory baseline [s] (after the scripted tour)."""
+    rss_trend: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+    """(minutes since start, RSS [MB]) once a minute."""
     rss_start_mb: float = 0.0
     rss_baseline_mb: float = 0.0
     rss_peak_mb: float = 0.0
     rss_final_mb: float = 0.0
+    """After the last recording was closed (the demo still running)."""
+    rss_final_open_mb: float = 0.0
+    """At the end, before the last recording was closed."""
     max_memory_growth: float = 0.05
     recording_note: str = ""
     recordings: list[RecordingCheck] = dataclasses.field(default_factory=list)
@@ -368,6 +378,8 @@ class SoakReport:
     listening: list[tuple[str, int]] = dataclasses.field(default_factory=list)
     errors: list[str] = dataclasses.field(default_factory=list)
     """The first few error messages seen (for the summary)."""
+    fault_notices: list[str] = dataclasses.field(default_factory=list)
+    """The first few notices of automatic resets (why the session reset itself)."""
 
     @property
     def exceptions(self) -> int:
@@ -427,7 +439,11 @@ class SoakReport:
             f"({self.mid_drag_disconnects} mid-drag)",
             f"  RSS               start {self.rss_start_mb:.0f} MB, after warm-up "
             f"{self.rss_baseline_mb:.0f} MB, peak {self.rss_peak_mb:.0f} MB, final "
-            f"{self.rss_final_mb:.0f} MB (growth {100 * self.memory_growth:+.1f} %)",
+            f"{self.rss_final_mb:.0f} MB (growth {100 * self.memory_growth:+.1f} %; "
+            f"{self.rss_final_open_mb:.0f} MB before the last file was closed)",
+            "  RSS trend         "
+            + " ".join(f"{m:.0f}:{mb:.0f}" for m, mb in self.rss_trend[:40])
+            + f" (min:MB; baseline after a {self.warmup_s:.0f} s warm-up)",
             f"  recordings        {self.recordings_started} started, {loaded} load "
             f"({size_mb:.1f} MB){'; ' + self.recording_note if self.recording_note else ''}",
             f"  listening         {', '.join(f'{ip}:{port}' for ip, port in self.listening)}",
@@ -437,6 +453,8 @@ class SoakReport:
                 lines.append(f"    NOT LOADED {r.path}: {r.error}")
         for e in self.errors[:10]:
             lines.append(f"  error: {e}")
+        for n in self.fault_notices[:10]:
+            lines.append(f"  auto-reset: {n}")
         lines.append(
             "checks: "
             + ", ".join(f"{name} {'OK' if ok else 'FAILED'}" for name, ok in self.checks().items())
@@ -496,8 +514,10 @@ class Soak:
     """Record with rerun (a new .rrd every ``rotate_minutes``) and check every file loads."""
     recordings_dir: str = ""
     """Where the recordings go; '' = a temporary directory, removed after the check."""
-    rotate_minutes: float = 5.0
-    """Start a new recording file this often [min], > 0."""
+    rotate_minutes: float = 2.0
+    """Start a new recording file this often [min], > 0. An open rerun file holds memory
+    that grows with what was written to it (≈ 3-5 MB per simulated minute here, released
+    when the file is closed), so files are rotated as an all-day demo should do."""
     event_every_s: float = 3.0
     """Mean time between two events (switches, parameters, resets, ...) [s], > 0."""
     bad_fraction: float = 0.03
@@ -506,6 +526,11 @@ class Soak:
     """Fraction of parameter events with an invalid value (M = 0, eps <= 0, ...), in [0, 1]."""
     max_memory_growth: float = 0.05
     """Largest allowed RSS growth from the end of the warm-up to the end [-]."""
+    warmup_fraction: float = 0.2
+    """Share of ``minutes`` spent soaking before the memory baseline is taken [-], in [0, 1)
+    (first-use allocations are not growth), at most ``warmup_max_minutes``."""
+    warmup_max_minutes: float = 3.0
+    """Upper bound of the warm-up [min]."""
     speed: float = 1.0
     """Simulation speed (simulated s per wall s) between speed events."""
     session: SessionParams = dataclasses.field(default_factory=SessionParams)
@@ -523,6 +548,8 @@ class Soak:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if not self.max_memory_growth > 0:
             raise ValueError(f"max_memory_growth must be > 0, got {self.max_memory_growth}")
+        if not (0.0 <= self.warmup_fraction < 1.0 and self.warmup_max_minutes >= 0.0):
+            raise ValueError("warmup_fraction must be in [0, 1) and warmup_max_minutes >= 0")
 
     def run(self) -> int:
         """Run the soak, print the figures and the checks; 0 when all passed, else 1."""
@@ -579,10 +606,16 @@ class _SoakRun:
             self._start_telemetry()
             for _ in range(self.soak.clients):
                 self._connect()
+            total_s = self.soak.minutes * 60.0
+            warm_s = min(self.soak.warmup_max_minutes * 60.0, self.soak.warmup_fraction * total_s)
             self._warm_up()
+            self._soak(warm_s)
+            if self.telemetry is not None:
+                self._new_recording()  # baseline and final both with a fresh (or no) file
             r.rss_baseline_mb = rss_mb()
+            r.warmup_s = warm_s
             self._say(f"warm-up done, RSS {r.rss_baseline_mb:.0f} MB; soaking")
-            self._soak(self.soak.minutes * 60.0)
+            self._soak(total_s - warm_s)
         except Exception as error:  # the driver itself failed: report it, still clean up
             r.driver_errors += 1
             r.errors.append(f"soak driver: {type(error).__name__}: {error}")
@@ -816,6 +849,8 @@ class _SoakRun:
             r.rejected += text.startswith("rejected")
             r.clamped += "clamped" in text
             r.protective_stops += text.startswith("protective stop:")
+            if ("diverged" in text or "step failed" in text) and len(r.fault_notices) < 20:
+                r.fault_notices.append(f"t={snap.t_s:.2f} s: {text}")
         r.notices += max(0, fresh)
         self._notice_seen = snap.notice_count
         r.rss_peak_mb = max(r.rss_peak_mb, rss_mb())
@@ -824,7 +859,7 @@ class _SoakRun:
 
     # ------------------------------------------------------------------ phases
     def _warm_up(self) -> None:
-        """Every object and controller once, a drag, a reset and a recording rotation."""
+        """Every object and controller once, a drag, a reset and a client replaced."""
         ui = self.ui
         for name in ("rigid", "rope", "partial"):
             self._gui(ui.object_dropdown, name)
@@ -836,8 +871,6 @@ class _SoakRun:
         if self.clients:
             self._churn()
         self._tick_for(1.0)
-        if self.telemetry is not None:
-            self._new_recording()
 
     def _tick_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -875,6 +908,7 @@ class _SoakRun:
                 self.next_rotation = now + 60.0 * self.soak.rotate_minutes
             if now >= next_progress:
                 snap = self.session.latest()
+                self.report.rss_trend.append(((now - self.t_start) / 60.0, rss_mb()))
                 self._say(
                     f"step {snap.step}, RSS {rss_mb():.0f} MB, auto-resets {snap.auto_resets}, "
                     f"errors {self.runner.errors}, NaN {self.report.nan_states}"
@@ -888,23 +922,24 @@ class _SoakRun:
 
     def _finish(self) -> None:
         r = self.report
-        r.rss_final_mb = rss_mb()
+        r.rss_final_open_mb = rss_mb()
         r.rss_peak_mb = max(r.rss_peak_mb, peak_rss_mb())
         r.listening = listening_sockets()
         r.loop_alive = r.loop_alive and self.runner.running
-        for client in list(self.clients):
-            client.close()
-        self.clients.clear()
-        self.demo.stop()
-        with contextlib.suppress(Exception):
-            self._check(final=True)  # the last rows, after the loop stopped
-        if self.telemetry is not None:
+        if self.telemetry is not None:  # closed while the demo still runs: the final RSS
             try:
                 path = self.telemetry.close()
                 if path is not None:
                     self.recording_paths.append(Path(path))
             except Exception as error:
                 self._telemetry_error(f"close failed: {error}")
+        r.rss_final_mb = rss_mb()
+        for client in list(self.clients):
+            client.close()
+        self.clients.clear()
+        self.demo.stop()
+        with contextlib.suppress(Exception):
+            self._check(final=True)  # the last rows, after the loop stopped
         snap = self.session.latest()
         r.wall_s = time.monotonic() - self.t_start
         r.steps = snap.step

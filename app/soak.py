@@ -505,7 +505,7 @@ class Soak:
     """
 
     minutes: float = 1.0
-    """Wall-clock duration of the measured part [min], in (0, 1440]."""
+    """Wall-clock duration of the random soak [min] (its warm-up included), in (0, 1440]."""
     clients: int = 0
     """Websocket clients connected throughout (one of them is replaced every few s), [0, 32]."""
     seed: int = 0

@@ -685,7 +685,10 @@ def test_a_client_leaving_mid_drag(rig: Rig, how: str) -> None:
     _step_until(rig, lambda: bool(ui._dragging), what="the UI to see the drag")
     getattr(client, how)()
     _wait(lambda: not rig.server.get_clients(), what="the server to drop the client")
-    assert not ui._dragging
+    # viser unlists the client first, then runs disconnect callbacks (and the synthesized
+    # drag end) on its thread pool: the release follows shortly after, and well before the
+    # 3 s stale-drag fallback of the render loop could hide a missing handler.
+    _wait(lambda: not ui._dragging, timeout_s=2.0, what="the drag lock to be released")
     goal = start + np.array([0.0, 0.08, 0.0])
     s.submit(cmd.SetHandTarget.of(goal))  # e.g. another client or a reset
 

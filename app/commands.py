@@ -3,17 +3,20 @@
 Commands are small frozen dataclasses put on a thread-safe queue with ``Session.submit`` and
 applied at the next step boundary, so the control loop never races with the browser. Values
 are validated when the session applies them; a bad value becomes a notice in the snapshot and
-the simulation keeps running.
+the simulation keeps running. An accepted parameter change becomes a notice too
+(``admittance: M 6 → 8 kg``), coalesced while a slider is dragged.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 __all__ = [
     "Command",
+    "NoteChange",
     "Reset",
     "SetAdmittance",
     "SetController",
@@ -110,6 +113,31 @@ class SetPaused:
 
 
 @dataclasses.dataclass(frozen=True)
+class NoteChange:
+    """Tell the session that a setting it does not own changed (the runner's speed), so
+    that it gets a notice like the session's own parameters (coalesced, old → new).
+
+    Attributes:
+        label: What changed, e.g. ``"simulation: speed"`` (the notice's start).
+        old: Value before the change, in ``unit``.
+        new: Value after the change, in ``unit``.
+        unit: Unit shown after the values (``"×"`` is written next to each value).
+    """
+
+    label: str
+    old: float
+    new: float
+    unit: str = ""
+
+    def check(self) -> None:
+        """Raise ``ValueError`` for an empty label or non-finite values."""
+        if not (isinstance(self.label, str) and self.label.strip()):
+            raise ValueError(f"label must be a non-empty string, got {self.label!r}")
+        if not (math.isfinite(float(self.old)) and math.isfinite(float(self.new))):
+            raise ValueError(f"old and new must be finite numbers, got {self.old}, {self.new}")
+
+
+@dataclasses.dataclass(frozen=True)
 class Reset:
     """Back to the home state with the object re-grasped and the F/T sensor re-tared."""
 
@@ -130,6 +158,7 @@ Command = (
     | SetHumanArm
     | SetMocap
     | SetPaused
+    | NoteChange
     | Reset
     | Tare
 )

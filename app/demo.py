@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, TextIO
 
 import viser
 
+from app import commands as cmd
 from app.runner import SessionRunner
 from app.session import Session, SessionParams
 from app.ui import DemoUI
@@ -94,9 +95,17 @@ def start_demo(
         )
     session = Session(params)
     runner = SessionRunner(session, speed=speed)
+
+    def set_speed(factor: float) -> None:
+        """The panel's speed selector: the runner's speed, and a notice of the change."""
+        old = runner.speed
+        runner.set_speed(factor)
+        if runner.speed != old:
+            session.submit(cmd.NoteChange("simulation: speed", old, runner.speed, "\u00d7"))
+
     server = viser.ViserServer(host=host, port=port, verbose=False)
     try:
-        ui = DemoUI(server, session, set_speed=runner.set_speed, render_hz=render_hz, speed=speed)
+        ui = DemoUI(server, session, set_speed=set_speed, render_hz=render_hz, speed=speed)
     except BaseException:
         server.stop()
         raise

@@ -12,6 +12,10 @@ Each :meth:`Session.step` is one control period (2 ms, 500 Hz by default):
 8. ``mj_step`` (``control_dt_s / timestep`` physics steps), divergence check;
 9. one row in the :class:`~app.steplog.StepLog`.
 
+Every accepted parameter change gives a notice with the old and new values and their units
+(``admittance: M 6 → 8 kg``); while a slider is dragged, at most one per parameter per
+:data:`CHANGE_NOTICE_WINDOW_S` of simulated time, the last one with the final value.
+
 The controllers never know which object is carried: they see the F/T reading, the MoCap
 measurement and the robot's joint state only. Readers get :meth:`Session.latest` snapshots
 and :attr:`Session.log` rows; they never touch ``model``/``data`` of a running session.
@@ -24,6 +28,7 @@ import dataclasses
 import math
 import queue
 import threading
+from collections.abc import Callable
 from typing import Annotated, Any
 
 import mujoco
@@ -49,7 +54,7 @@ from scenes.objects import PRESET_NAMES
 from scenes.robot import ArmServo, load_robot_model
 from scenes.world import World
 
-__all__ = ["Session", "SessionParams", "WorkspaceBox"]
+__all__ = ["CHANGE_NOTICE_WINDOW_S", "Session", "SessionParams", "WorkspaceBox"]
 
 _SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 3.0}
 _STOP_STATES = ("protective_stop", "qp_failed")
@@ -77,6 +82,85 @@ def _check_record_layout() -> None:
 
 
 _check_record_layout()
+
+CHANGE_NOTICE_WINDOW_S = 0.5
+"""At most one notice per parameter per this much simulated time [s]: a slider drag sends
+tens of updates per second; the notices say where it went, not every step on the way."""
+
+
+def _format_value(value: Any, digits: int) -> str:
+    """A parameter value for a notice: ``6``, ``0.25``, ``(6, 6, 8)`` for unequal axes."""
+    if isinstance(value, (tuple, list, np.ndarray)):
+        values = [float(v) for v in value]
+        if values and all(v == values[0] for v in values):
+            return f"{values[0]:.{digits}g}"
+        return "(" + ", ".join(f"{v:.{digits}g}" for v in values) + ")"
+    return f"{float(value):.{digits}g}"
+
+
+def _change_text(label: str, old: Any, new: Any, unit: str) -> str:
+    """``"<label> <old> → <new> <unit>"``, with enough digits that old and new differ."""
+    for digits in (4, 6, 9, 17):
+        a, b = _format_value(old, digits), _format_value(new, digits)
+        if a != b:
+            break
+    if unit.startswith("\u00d7"):  # a factor (multiplication sign): 1x -> 0.5x, no spaces
+        return f"{label} {a}{unit} → {b}{unit}"
+    return f"{label} {a} → {b} {unit}".rstrip()
+
+
+class _ChangeNotices:
+    """Coalesces the notices of parameter changes (see :data:`CHANGE_NOTICE_WINDOW_S`).
+
+    The first change of a parameter is noticed at once. Changes within the window after a
+    notice wait; when the window has passed, one notice says where they went (from the
+    value before the first of them to the last). Time is counted in control periods
+    (:meth:`Session.step` calls, paused ones included: a paused session's time stands
+    still, but its commands are still applied and noticed).
+
+    Args:
+        notice: Records a message (:meth:`Session.notice`).
+        window_ticks: The window in control periods, >= 1.
+    """
+
+    def __init__(self, notice: Callable[[str], None], window_ticks: int) -> None:
+        self._notice = notice
+        self._window = max(1, int(window_ticks))
+        self._last: dict[str, int] = {}
+        """label -> tick of its last notice."""
+        self.pending: dict[str, tuple[Any, Any, str]] = {}
+        """label -> (value before the first waiting change, latest value, unit)."""
+
+    def changed(self, label: str, old: Any, new: Any, unit: str, tick: int) -> None:
+        """``label`` went from ``old`` to ``new`` [``unit``] at control period ``tick``."""
+        if _same(old, new):
+            return
+        waiting = self.pending.get(label)
+        if waiting is not None:
+            self.pending[label] = (waiting[0], new, unit)
+        elif tick - self._last.get(label, -(10**12)) >= self._window:
+            self._last[label] = tick
+            self._notice(_change_text(label, old, new, unit))
+        else:
+            self.pending[label] = (old, new, unit)
+
+    def flush(self, tick: int, force: bool = False) -> None:
+        """Notice the waiting changes whose window has passed (every one if ``force``)."""
+        for label, (old, new, unit) in list(self.pending.items()):
+            if force or tick - self._last.get(label, -(10**12)) >= self._window:
+                del self.pending[label]
+                if not _same(old, new):  # a drag that came back where it started says nothing
+                    self._last[label] = tick
+                    self._notice(_change_text(label, old, new, unit))
+
+    def clear(self) -> None:
+        """Forget waiting changes (the settings were restored from the start parameters)."""
+        self.pending.clear()
+        self._last.clear()
+
+
+def _same(a: Any, b: Any) -> bool:
+    return bool(np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float)))
 
 
 def _index(adr: np.ndarray) -> slice | np.ndarray:
@@ -212,6 +296,11 @@ class Session:
         self._lock = threading.Lock()
         self._notices: collections.deque[str] = collections.deque(maxlen=20)
         self.notice_count = 0
+        self._tick = 0
+        """Control periods since the start, paused ones included (the notices' clock)."""
+        self._changes = _ChangeNotices(
+            self.notice, round(CHANGE_NOTICE_WINDOW_S / self.control_dt_s)
+        )
         self.model_version = 0
         self.step_count = 0
         self.resets = 0
@@ -251,6 +340,7 @@ class Session:
         self.model_version += 1
         self._build_control()
         self._paused = False
+        self._changes.clear()  # the tuned values are gone: their waiting notices would lie
 
     def _bind_world(self) -> None:
         """(Re)read ids and servo gains after the world's model was (re)built."""
@@ -397,9 +487,22 @@ class Session:
         self._queue.put(command)
 
     def notice(self, text: str) -> None:
-        """Record a message for the user (shown by the UI, logged by telemetry)."""
+        """Record a message for the user (shown by the UI, logged by telemetry).
+
+        Stepping thread only (or while no thread steps): readers get notices in snapshots.
+        """
         self._notices.append(text)
         self.notice_count += 1
+
+    def flush_notices(self) -> None:
+        """Notice the parameter changes still waiting for their coalescing window now (e.g.
+        before a recording is closed); any thread."""
+        with self._lock:
+            self._changes.flush(self._tick, force=True)
+
+    def _changed(self, label: str, old: Any, new: Any, unit: str) -> None:
+        """An accepted parameter change: a notice, coalesced per ``label``."""
+        self._changes.changed(label, old, new, unit, self._tick)
 
     def _apply_commands(self) -> None:
         q = self._queue
@@ -432,13 +535,19 @@ class Session:
             d = float(c.value)
             if not (math.isfinite(d) and 0.0 <= d <= 1.0):
                 raise ValueError(f"deformability must be in [0, 1], got {c.value!r}")
+            before = self.world.deformability
             self.world.set_deformability(d)
+            if before is not None:
+                self._changed("object: deformability", before, d, "")
         elif isinstance(c, cmd.SetController):
             if c.name != self.controller.name:
                 self.controller = switch_controller(self.controller, c.name)
                 self.notice(f"controller: {c.name}")
         elif isinstance(c, cmd.SetAdmittance):
-            self.controller.tune(mass_kg=c.mass_kg, damping_ns_m=c.damping_ns_m)
+            adm0 = self.controller.params.admittance
+            adm = self.controller.tune(mass_kg=c.mass_kg, damping_ns_m=c.damping_ns_m).admittance
+            self._changed("admittance: M", adm0.mass_kg, adm.mass_kg, "kg")
+            self._changed("admittance: D", adm0.damping_ns_m, adm.damping_ns_m, "N·s/m")
         elif isinstance(c, cmd.SetReference):
             min_window_s = 2 * self.control_dt_s
             if not float(c.window_s) >= min_window_s:  # also NaN
@@ -447,7 +556,10 @@ class Session:
                     f"window_s must be in [{min_window_s:g}, 10] [s] (2 control periods or "
                     f"more), got {c.window_s}"
                 )
-            self.controller.tune(window_s=c.window_s, eps_m=c.eps_m)
+            ref0 = self.controller.params.reference
+            ref = self.controller.tune(window_s=c.window_s, eps_m=c.eps_m).reference
+            self._changed("reference: W_l", ref0.window_s, ref.window_s, "s")
+            self._changed("reference: eps", ref0.eps_m, ref.eps_m, "m")
         elif isinstance(c, cmd.SetTrackingGain):
             k_max = 1.0 / self.control_dt_s
             if not (float(c.k_translation) <= k_max and float(c.k_rotation) <= k_max):
@@ -456,16 +568,29 @@ class Session:
                     f"tracking gains must be in (0, {k_max:g}] [1/s] (1 / control period), got "
                     f"{c.k_translation}, {c.k_rotation}"
                 )
+            k0 = np.asarray(self.wbc.params.task_gain, dtype=float)  # Shape (6,)
             self.wbc.set_tracking_gain(c.k_translation, c.k_rotation)
+            k = np.asarray(self.wbc.params.task_gain, dtype=float)
+            self._changed("tracking: K translation", k0[:3], k[:3], "1/s")
+            self._changed("tracking: K rotation", k0[3:], k[3:], "1/s")
         elif isinstance(c, cmd.SetHumanArm):
             HumanArmParams(stiffness_n_m=c.stiffness_n_m, damping_ns_m=c.damping_ns_m)
+            arm0 = self.world.human_params
             self.world.set_human_impedance(c.stiffness_n_m, c.damping_ns_m)
+            arm = self.world.human_params
+            self._changed("human arm: stiffness", arm0.stiffness_n_m, arm.stiffness_n_m, "N/m")
+            self._changed("human arm: damping", arm0.damping_ns_m, arm.damping_ns_m, "N·s/m")
         elif isinstance(c, cmd.SetMocap):
+            rate0 = self.mocap.params.rate_hz
             self.mocap.set_params(dataclasses.replace(self.mocap.params, rate_hz=c.rate_hz))
+            self._changed("MoCap: rate", rate0, self.mocap.params.rate_hz, "Hz")
         elif isinstance(c, cmd.SetPaused):
             if not isinstance(c.paused, (bool, np.bool_)):
                 raise TypeError(f"paused must be True or False, got {c.paused!r}")
             self._paused = bool(c.paused)
+        elif isinstance(c, cmd.NoteChange):
+            c.check()
+            self._changed(c.label, float(c.old), float(c.new), str(c.unit))
         elif isinstance(c, cmd.Reset):
             self.reset()
             self.notice("reset")
@@ -573,7 +698,10 @@ class Session:
     def step(self) -> None:
         """Advance one control period (see the module docstring)."""
         with self._lock:
+            self._tick += 1
             self._apply_commands()
+            if self._changes.pending:
+                self._changes.flush(self._tick)
             if self._paused:
                 return
             self._track_goal()

@@ -74,7 +74,8 @@ class Snapshot:
     auto_resets: int = 0
     """Of :attr:`resets`, those the session did by itself (divergence, a failed step)."""
     notices: tuple[str, ...] = ()
-    """The most recent messages for the user (bad input, switches, faults), oldest first."""
+    """The most recent messages for the user (bad input, switches, parameter changes with old
+    and new values, faults), oldest first."""
     notice_count: int = 0
     """Messages so far: a reader shows the last ``notice_count - seen`` of :attr:`notices`."""
 

@@ -1,0 +1,264 @@
+"""Notices of accepted parameter changes: one per change with old and new values and units,
+coalesced while a slider is dragged (at most one per parameter per 0.5 s of simulated time,
+the last one with the final value); the demo's speed selector."""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from app import blueprint as bp
+from app import commands as cmd
+from app.screenshot import free_port
+from app.session import CHANGE_NOTICE_WINDOW_S, Session, SessionParams
+
+_ARROW = "\u2192"
+
+
+def _params(**kw: Any) -> SessionParams:
+    return SessionParams(settle_s=0.5, tare_average_s=0.1, **kw)
+
+
+@pytest.fixture(scope="module")
+def session() -> Session:
+    return Session(_params())
+
+
+def _new(session: Session, count_before: int) -> list[str]:
+    """Notices since ``notice_count`` was ``count_before`` (all kept ones if more)."""
+    snap = session.latest()
+    fresh = snap.notice_count - count_before
+    return list(snap.notices[-fresh:]) if fresh > 0 else []
+
+
+def _quiet(session: Session) -> None:
+    """Let every coalescing window pass, so the next change is noticed at once."""
+    session.run(CHANGE_NOTICE_WINDOW_S + 0.05)
+
+
+# (command, the notice it gives from the defaults). Every value differs from the default.
+CHANGES = [
+    (cmd.SetAdmittance(8.0, 30.0), f"admittance: M 6 {_ARROW} 8 kg"),
+    (cmd.SetAdmittance(6.0, 45.0), f"admittance: D 30 {_ARROW} 45 N·s/m"),
+    (cmd.SetReference(0.5, 1e-4), f"reference: W_l 0.25 {_ARROW} 0.5 s"),
+    (cmd.SetReference(0.25, 2e-4), f"reference: eps 0.0001 {_ARROW} 0.0002 m"),
+    (cmd.SetTrackingGain(2.0, 0.1), f"tracking: K translation 1 {_ARROW} 2 1/s"),
+    (cmd.SetTrackingGain(1.0, 0.3), f"tracking: K rotation 0.1 {_ARROW} 0.3 1/s"),
+    (cmd.SetHumanArm(800.0, 40.0), f"human arm: stiffness 500 {_ARROW} 800 N/m"),
+    (cmd.SetHumanArm(500.0, 60.0), f"human arm: damping 40 {_ARROW} 60 N·s/m"),
+    (cmd.SetMocap(120.0), f"MoCap: rate 60 {_ARROW} 120 Hz"),
+    (cmd.SetDeformability(0.8), f"object: deformability 0.5 {_ARROW} 0.8"),
+    (cmd.NoteChange("simulation: speed", 1.0, 0.5, "\u00d7"),
+     f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("command", "text"), CHANGES, ids=[t.split(" ")[1] + t.split(" ")[2] for _, t in CHANGES]
+)
+def test_a_change_gives_one_notice_with_old_and_new_values_and_units(
+    command: cmd.Command, text: str
+) -> None:
+    s = Session(_params())
+    s.run(0.05)
+    n0 = s.notice_count
+    s.submit(command)
+    s.step()
+    assert _new(s, n0) == [text]
+    t0 = s.latest().t_s
+    _quiet(s)  # nothing more comes later (the change was noticed once)
+    assert _new(s, n0) == [text]
+    assert s.latest().t_s > t0 + CHANGE_NOTICE_WINDOW_S
+
+
+def test_the_same_value_again_and_an_unchanged_field_say_nothing(session: Session) -> None:
+    """SetAdmittance carries M and D: moving M says nothing about D; resending is silent."""
+    _quiet(session)
+    adm = session.controller.params.admittance
+    m0, d0 = float(np.atleast_1d(adm.mass_kg)[0]), float(np.atleast_1d(adm.damping_ns_m)[0])
+    n0 = session.notice_count
+    session.submit(cmd.SetAdmittance(m0 + 1.0, d0))
+    session.step()
+    _quiet(session)
+    session.submit(cmd.SetAdmittance(m0 + 1.0, d0))
+    session.step()
+    _quiet(session)
+    assert _new(session, n0) == [f"admittance: M {m0:g} {_ARROW} {m0 + 1.0:g} kg"]
+
+
+def test_a_slider_drag_of_50_updates_gives_few_notices_and_ends_on_the_final_value(
+    session: Session,
+) -> None:
+    """50 updates, one per control period (a fast drag): the first change at once, then one
+    notice per window, the last one with the final value; the simulation steps throughout."""
+    _quiet(session)
+    m0 = float(np.atleast_1d(session.controller.params.admittance.mass_kg)[0])
+    values = [m0 + 0.5 * (k + 1) for k in range(50)]
+    n0, step0, t0 = session.notice_count, session.step_count, session.latest().t_s
+    for m in values:
+        session.submit(cmd.SetAdmittance(m, 30.0))
+        session.step()
+    assert session.step_count == step0 + 50
+    _quiet(session)
+    notices = [n for n in _new(session, n0) if n.startswith("admittance: M")]
+    assert 1 <= len(notices) <= 3, notices
+    assert notices[0] == f"admittance: M {m0:g} {_ARROW} {values[0]:g} kg"
+    assert notices[-1].endswith(f"{_ARROW} {values[-1]:g} kg"), notices
+    assert session.controller.params.admittance.mass_kg == (values[-1],) * 3
+    snap = session.latest()
+    assert snap.t_s > t0 + 0.1 + CHANGE_NOTICE_WINDOW_S and snap.resets == 0
+
+
+def test_a_long_drag_gives_at_most_one_notice_per_window(session: Session) -> None:
+    """2 s of slider updates at 50 Hz: <= one notice per 0.5 s, values chained old -> new."""
+    _quiet(session)
+    n0 = session.notice_count
+    k0 = 1.0
+    values = []
+    for i in range(100):
+        k0 = 1.0 + 0.02 * (i + 1)
+        values.append(k0)
+        session.submit(cmd.SetTrackingGain(k0, 0.1))
+        session.run(0.02)
+    _quiet(session)
+    notices = [n for n in _new(session, n0) if n.startswith("tracking: K translation")]
+    assert 2 <= len(notices) <= 2.0 / CHANGE_NOTICE_WINDOW_S + 2, notices
+    pairs = [re.fullmatch(rf"tracking: K translation (\S+) {_ARROW} (\S+) 1/s", n) for n in notices]
+    assert all(pairs), notices
+    values_said = [(m.group(1), m.group(2)) for m in pairs if m is not None]
+    for (_, new), (old, _) in itertools.pairwise(values_said):
+        assert new == old  # each notice starts where the previous one ended
+    assert notices[-1].endswith(f"{_ARROW} {values[-1]:g} 1/s")
+    session.submit(cmd.SetTrackingGain(1.0, 0.1))
+    session.run(0.05)
+
+
+def test_a_drag_back_to_where_it_started_ends_without_a_stale_notice(session: Session) -> None:
+    """60 -> 90 (noticed at once), then 100, 75, 90 within the window: back at 90, the value
+    the last notice said, so nothing more; then down to 60: one notice from 90."""
+    _quiet(session)
+    n0 = session.notice_count
+    for rate in (90.0, 100.0, 75.0, 90.0):
+        session.submit(cmd.SetMocap(rate))
+        session.step()
+    _quiet(session)
+    assert [n for n in _new(session, n0) if n.startswith("MoCap")] == [
+        f"MoCap: rate 60 {_ARROW} 90 Hz"
+    ]
+    for rate in (75.0, 60.0):
+        session.submit(cmd.SetMocap(rate))
+        session.step()
+    _quiet(session)
+    assert [n for n in _new(session, n0) if n.startswith("MoCap")][1:] == [
+        f"MoCap: rate 90 {_ARROW} 75 Hz",
+        f"MoCap: rate 75 {_ARROW} 60 Hz",
+    ]
+
+
+def test_changes_while_paused_are_noticed_and_the_last_value_arrives(session: Session) -> None:
+    """Paused, simulated time stands still; the runner's paused steps still apply commands,
+    and the coalescing window counts them (the final value is not held back for ever)."""
+    _quiet(session)
+    session.submit(cmd.SetPaused(True))
+    session.step()
+    t_paused = session.latest().t_s
+    n0 = session.notice_count
+    for stiffness in (600.0, 650.0, 700.0):
+        session.submit(cmd.SetHumanArm(stiffness, 40.0))
+        session.step()
+    for _ in range(round(CHANGE_NOTICE_WINDOW_S / session.control_dt_s) + 1):
+        session.step()
+    notices = [n for n in _new(session, n0) if n.startswith("human arm")]
+    assert notices[-1].endswith(f"{_ARROW} 700 N/m") and len(notices) == 2, notices
+    assert session.latest().t_s == t_paused
+    session.submit(cmd.SetPaused(False))
+    session.submit(cmd.SetHumanArm(500.0, 40.0))
+    session.run(0.05)
+    assert session.latest().t_s > t_paused
+
+
+def test_flush_notices_says_a_waiting_change_now(session: Session) -> None:
+    _quiet(session)
+    n0 = session.notice_count
+    session.submit(cmd.SetReference(0.3, 1e-4))
+    session.step()
+    session.submit(cmd.SetReference(0.35, 1e-4))
+    session.step()
+    assert len(_new(session, n0)) == 1
+    session.flush_notices()
+    assert _new(session, n0)[-1] == f"reference: W_l 0.3 {_ARROW} 0.35 s"
+    session.submit(cmd.SetReference(0.25, 1e-4))
+    _quiet(session)
+
+
+def test_rejected_values_give_no_change_notice(session: Session) -> None:
+    _quiet(session)
+    n0 = session.notice_count
+    for bad in (cmd.SetAdmittance(0.0, 30.0), cmd.SetMocap(0.0), cmd.NoteChange("", 1, 2),
+                cmd.NoteChange("speed", 1.0, float("nan"))):  # fmt: skip
+        session.submit(bad)
+    session.step()
+    notices = _new(session, n0)
+    assert len(notices) == 4 and all(n.startswith("rejected ") for n in notices), notices
+
+
+def test_notices_reach_the_rerun_event_log(tmp_path: Path) -> None:
+    """Through app.telemetry (notices -> TextLog events): the first change and the final value
+    of a drag are in the recording."""
+    from app.telemetry import Telemetry, TelemetryParams
+
+    s = Session(_params())
+    tel = Telemetry(s, TelemetryParams())
+    path = tel.start_recording(path=tmp_path / "run.rrd")
+    try:
+        for damping in (31.0, 35.0, 40.0, 44.0):
+            s.submit(cmd.SetAdmittance(6.0, damping))
+            s.step()
+            tel.on_step()
+        for _ in range(round((CHANGE_NOTICE_WINDOW_S + 0.1) / s.control_dt_s)):
+            s.step()
+            tel.on_step()
+    finally:
+        tel.close()
+    store = RrdReader(str(path)).stream().collect()
+    events: list[str] = []
+    for chunk in store.stream().to_chunks():
+        if chunk.entity_path == bp.EVENTS:
+            batch = chunk.to_record_batch()
+            if "TextLog:text" in batch.schema.names:
+                events += [t for texts in batch.column("TextLog:text").to_pylist() for t in texts]
+    assert f"admittance: D 30 {_ARROW} 31 N·s/m" in events, events
+    assert f"admittance: D 31 {_ARROW} 44 N·s/m" in events, events
+
+
+# ------------------------------------------------------------------------ demo
+@pytest.fixture
+def demo() -> Iterator[Any]:
+    from app.demo import start_demo
+
+    d = start_demo(host="127.0.0.1", port=free_port(), params=_params(object="rigid"))
+    try:
+        yield d
+    finally:
+        d.stop()
+
+
+def test_the_speed_selector_gives_a_notice(demo: Any) -> None:
+    import time
+
+    n0 = demo.session.latest().notice_count
+    demo.ui.speed_dropdown.value = "0.5\u00d7"  # fires the panel's callback, as a browser does
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        if f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7" in _new(demo.session, n0):
+            break
+        time.sleep(0.05)
+    assert f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7" in _new(demo.session, n0)
+    assert demo.runner.speed == 0.5

@@ -29,7 +29,7 @@ class Demo:
 
     host: str = "127.0.0.1"
     """Interface to bind. 127.0.0.1 keeps the demo on this machine; 0.0.0.0 lets anyone on
-    the network drive the simulation (a warning is printed)."""
+    the network drive the simulation (:func:`app.demo.start_demo` prints a warning)."""
     port: int = 8080
     """TCP port of the web server."""
     speed: float = 1.0
@@ -55,13 +55,7 @@ class Demo:
     """Object, controller and every control-law parameter."""
 
     def run(self) -> int:
-        """Run the demo until Ctrl-C."""
-        if self.host not in ("127.0.0.1", "localhost", "::1"):
-            print(
-                f"WARNING: binding {self.host}: anyone who can reach this machine on port "
-                f"{self.port} can drive the simulation.",
-                file=sys.stderr,
-            )
+        """Run the demo until Ctrl-C (a non-loopback ``host`` gets start_demo's warning)."""
         from app.demo import run_demo
 
         if self.study is not None:

@@ -3,7 +3,8 @@
 :func:`start_demo` builds and starts everything and returns a :class:`Demo` handle (tests and
 the screenshot tool use it); :func:`run_demo` does the same, prints the URL and blocks until
 Ctrl-C. The server binds 127.0.0.1 unless told otherwise: anyone who can reach the port can
-drive the simulation, so binding another interface prints a warning.
+drive the simulation, so binding another interface prints a warning (here only: the CLI and
+the study demo come through :func:`start_demo`).
 """
 
 from __future__ import annotations

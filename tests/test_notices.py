@@ -1,9 +1,11 @@
 """Notices of accepted parameter changes: one per change with old and new values and units,
 coalesced while a slider is dragged (at most one per parameter per 0.5 s of simulated time,
-the last one with the final value); the demo's speed selector."""
+the last one with the final value); the demo's speed selector and its single non-loopback
+warning."""
 
 from __future__ import annotations
 
+import io
 import itertools
 import re
 from collections.abc import Iterator
@@ -239,6 +241,31 @@ def test_notices_reach_the_rerun_event_log(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------ demo
+class _StopError(Exception):
+    pass
+
+
+def test_a_non_loopback_host_warns_once(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``cocarry demo --host 0.0.0.0``: one warning (start_demo's), not one from the CLI too."""
+    import app.cli
+    import app.demo
+
+    def no_session(*_a: Any, **_k: Any) -> Any:
+        raise _StopError
+
+    monkeypatch.setattr(app.demo, "Session", no_session)
+    with pytest.raises(_StopError):
+        app.cli.main(["demo", "--host", "0.0.0.0", "--port", str(free_port())])
+    captured = capsys.readouterr()
+    assert (captured.err + captured.out).count("WARNING") == 1, captured
+    out = io.StringIO()
+    with pytest.raises(_StopError):
+        app.demo.start_demo(host="0.0.0.0", port=free_port(), out=out)
+    assert out.getvalue().count("WARNING") == 1
+
+
 @pytest.fixture
 def demo() -> Iterator[Any]:
     from app.demo import start_demo

@@ -231,10 +231,8 @@ class StudyPanel:
                 handle.disabled = True
 
     def _demo_folders(self) -> list[Any]:
-        """The folders on the server's panel (DemoUI keeps no folder handles; viser's registry
-        of containers is the only way to reach them)."""
-        registry = getattr(self.server.gui, "_container_handle_from_uuid", {})
-        return [h for h in list(registry.values()) if isinstance(h, viser.GuiFolderHandle)]
+        """The demo panel's folders (:attr:`app.ui.DemoUI.folders`)."""
+        return list(getattr(self.ui, "folders", {}).values())
 
     def _blind(self) -> None:
         ui = self.ui

@@ -539,6 +539,9 @@ class DemoUI:
         self._snap_controller: str | None = None
         self._snap_paused: bool | None = None
         self.last_snapshot: Snapshot = session.latest()
+        self.folders: dict[str, viser.GuiFolderHandle] = {}
+        """The panel's folders by label (``"Admittance"``, ``"Help"``, ...), e.g. for a shell
+        that hides some of them (the study panel)."""
 
         snap = self.last_snapshot
         self._model_version = snap.model_version
@@ -620,12 +623,18 @@ class DemoUI:
             self.renderer = GeomRenderer(self.server.scene, model)
 
     # ------------------------------------------------------------------ panel
+    def _add_folder(self, label: str, **kwargs: Any) -> viser.GuiFolderHandle:
+        """A folder on the panel, kept in :attr:`folders`."""
+        folder = self.server.gui.add_folder(label, **kwargs)
+        self.folders[label] = folder
+        return folder
+
     def _build_panel(self, snap: Snapshot) -> None:
         gui = self.server.gui
         gui.configure_theme(control_width="medium", show_logo=False, show_share_button=False)
         self.status = gui.add_markdown("**starting…**")
 
-        with gui.add_folder("Object & controller"):
+        with self._add_folder("Object & controller"):
             obj = snap.object_name if snap.object_name in OBJECT_OPTIONS else "partial"
             self.object_dropdown = gui.add_dropdown(
                 "Object", OBJECT_OPTIONS, initial_value=obj, hint="rigid / partial / rope preset"
@@ -647,7 +656,7 @@ class DemoUI:
         self.deformability_slider.on_update(self._guard(self._on_deformability))
         self.controller_dropdown.on_update(self._guard(self._on_controller))
 
-        with gui.add_folder("Simulation"):
+        with self._add_folder("Simulation"):
             self.reset_button = gui.add_button("Reset", icon=viser.Icon.REFRESH)
             self.pause_button = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
             self.tare_button = gui.add_button("Tare F/T", icon=viser.Icon.SCALE)
@@ -674,18 +683,18 @@ class DemoUI:
         )
         m0 = adm.mass_kg[0] if isinstance(adm.mass_kg, tuple) else float(adm.mass_kg)
         dmp0 = adm.damping_ns_m[0] if isinstance(adm.damping_ns_m, tuple) else adm.damping_ns_m
-        with gui.add_folder("Admittance", expand_by_default=False):
+        with self._add_folder("Admittance", expand_by_default=False):
             self.mass_slider = gui.add_slider("M [kg]", 0.5, 30.0, 0.5, float(m0))
             self.damping_slider = gui.add_slider("D [N·s/m]", 5.0, 150.0, 1.0, float(dmp0))
-        with gui.add_folder("Reference generator", expand_by_default=False):
+        with self._add_folder("Reference generator", expand_by_default=False):
             self.window_slider = gui.add_slider("W_l [s]", 0.05, 2.0, 0.05, ref.window_s)
             self.eps_number = gui.add_number(
                 "eps [m]", ref.eps_m, min=1e-6, max=1.0, step=1e-5, hint="regulariser of eq. 4"
             )
-        with gui.add_folder("Whole-body tracking", expand_by_default=False):
+        with self._add_folder("Whole-body tracking", expand_by_default=False):
             self.k_trans_slider = gui.add_slider("K translation [1/s]", 0.1, 5.0, 0.1, 1.0)
             self.k_rot_slider = gui.add_slider("K rotation [1/s]", 0.01, 2.0, 0.01, 0.1)
-        with gui.add_folder("Human", expand_by_default=False):
+        with self._add_folder("Human", expand_by_default=False):
             self.arm_stiffness_slider = gui.add_slider(
                 "Arm stiffness [N/m]", 50.0, 3000.0, 10.0, arm.stiffness_n_m
             )
@@ -731,7 +740,7 @@ class DemoUI:
             )
         )
 
-        with gui.add_folder("Live charts (last 10 s)"):
+        with self._add_folder("Live charts (last 10 s)"):
             empty = (np.zeros(0), np.zeros(0))
             self.alpha_plot = gui.add_uplot(
                 data=empty,
@@ -753,7 +762,7 @@ class DemoUI:
                 title="|F_H| [N]",
                 aspect=2.2,
             )
-        with gui.add_folder("Help", expand_by_default=False):
+        with self._add_folder("Help", expand_by_default=False):
             gui.add_markdown(help_markdown())
 
     # ------------------------------------------------------------------ callbacks

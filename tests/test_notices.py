@@ -1,7 +1,7 @@
 """Notices of accepted parameter changes: one per change with old and new values and units,
 coalesced while a slider is dragged (at most one per parameter per 0.5 s of simulated time,
 the last one with the final value); the demo's speed selector and its single non-loopback
-warning."""
+warning; the UI's public folder handles."""
 
 from __future__ import annotations
 
@@ -14,12 +14,14 @@ from typing import Any
 
 import numpy as np
 import pytest
+import viser
 from rerun.chunk import RrdReader
 
 from app import blueprint as bp
 from app import commands as cmd
 from app.screenshot import free_port
 from app.session import CHANGE_NOTICE_WINDOW_S, Session, SessionParams
+from app.ui import DemoUI
 
 _ARROW = "\u2192"
 
@@ -289,3 +291,19 @@ def test_the_speed_selector_gives_a_notice(demo: Any) -> None:
         time.sleep(0.05)
     assert f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7" in _new(demo.session, n0)
     assert demo.runner.speed == 0.5
+
+
+def test_demo_ui_keeps_its_folder_handles() -> None:
+    s = Session(_params(object="rigid"))
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        ui = DemoUI(server, s)
+        assert list(ui.folders) == [
+            "Object & controller", "Simulation", "Admittance", "Reference generator",
+            "Whole-body tracking", "Human", "Live charts (last 10 s)", "Help",
+        ]  # fmt: skip
+        assert all(isinstance(f, viser.GuiFolderHandle) for f in ui.folders.values())
+        assert ui.folders["Admittance"].label == "Admittance"
+        ui.close()
+    finally:
+        server.stop()

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from scenes.objects import PRESET_NAMES, ObjectParams, object_preset
+
 __all__ = [
     "Command",
     "NoteChange",
@@ -47,9 +49,35 @@ class SetHandTarget:
 
 @dataclasses.dataclass(frozen=True)
 class SetObject:
-    """Switch the carried object to a preset (``rigid``, ``partial``, ``rope``)."""
+    """Switch the carried object to a preset (``rigid``, ``partial``, ``rope``) or to an
+    object of its own (e.g. a 40-segment rope; another topology rebuilds the model)."""
 
-    preset: str
+    preset: str | ObjectParams
+    """A preset name or the object's full :class:`~scenes.objects.ObjectParams`."""
+
+    def object_params(self) -> ObjectParams:
+        """The object to switch to.
+
+        Raises:
+            ValueError: An unknown preset name (the message lists the valid presets).
+            TypeError: Neither a name nor an ``ObjectParams`` (the message lists the presets).
+        """
+        if isinstance(self.preset, ObjectParams):
+            return self.preset
+        if isinstance(self.preset, str):
+            return object_preset(self.preset)
+        raise TypeError(
+            f"object must be a preset name ({', '.join(PRESET_NAMES)}) or an ObjectParams, "
+            f"got {self.preset!r}"
+        )
+
+    @property
+    def label(self) -> str:
+        """How notices name the object: the preset name, or the name and its topology."""
+        p = self.preset
+        if isinstance(p, ObjectParams):
+            return f"{p.name} ({p.n_segments} segments, {p.length_m:g} m, {p.mass_kg:g} kg)"
+        return str(p)
 
 
 @dataclasses.dataclass(frozen=True)

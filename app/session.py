@@ -521,12 +521,13 @@ class Session:
         if isinstance(c, cmd.SetHandTarget):
             self._set_target(np.asarray(c.p_world, dtype=float))
         elif isinstance(c, cmd.SetObject):
+            params = c.object_params()  # a bad name or type: the message lists the presets
             mass_before = self.world.object_params.mass_kg
-            rebuilt = self.world.set_preset(c.preset)
+            rebuilt = self.world.set_preset(params)
             if rebuilt:
                 self._bind_world()
                 self.model_version += 1
-            self.notice(f"object: {c.preset}")
+            self.notice(f"object: {c.label}")
             if self.world.object_params.mass_kg != mass_before:
                 # The F/T bias holds the object's weight: a lighter or heavier object would
                 # read as a human force, so re-tare (the robot holds still meanwhile).

@@ -1,10 +1,11 @@
 """Notices of accepted parameter changes: one per change with old and new values and units,
 coalesced while a slider is dragged (at most one per parameter per 0.5 s of simulated time,
-the last one with the final value); the demo's speed selector and its single non-loopback
-warning; the UI's public folder handles."""
+the last one with the final value); object switches to parameters of one's own; the demo's
+speed selector and its single non-loopback warning; the UI's public folder handles."""
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import itertools
 import re
@@ -22,6 +23,7 @@ from app import commands as cmd
 from app.screenshot import free_port
 from app.session import CHANGE_NOTICE_WINDOW_S, Session, SessionParams
 from app.ui import DemoUI
+from scenes.objects import OBJECT_PRESETS
 
 _ARROW = "\u2192"
 
@@ -242,7 +244,46 @@ def test_notices_reach_the_rerun_event_log(tmp_path: Path) -> None:
     assert f"admittance: D 31 {_ARROW} 44 N·s/m" in events, events
 
 
-# ------------------------------------------------------------------------ demo
+# ------------------------------------------------------------------------ SetObject
+def test_set_object_takes_object_params_and_names_it(session: Session) -> None:
+    """A 40-segment rope (another topology: the model is rebuilt); names work as before."""
+    rope40 = dataclasses.replace(OBJECT_PRESETS["rope"], n_segments=40)
+    version = session.model_version
+    n0 = session.notice_count
+    session.submit(cmd.SetObject(rope40))
+    session.run(0.05)
+    snap = session.latest()
+    assert session.world.object_params.n_segments == 40 and snap.model_version > version
+    assert "object: rope (40 segments, 1.1 m, 0.25 kg)" in _new(session, n0)
+    n0 = session.notice_count
+    session.submit(cmd.SetObject("partial"))
+    session.run(1.0)
+    assert "object: partial" in _new(session, n0)
+    assert session.world.object_params == OBJECT_PRESETS["partial"]
+
+
+@pytest.mark.parametrize(
+    ("preset", "message"),
+    [
+        ("banana", "unknown object preset 'banana'; valid presets: rigid, partial, rope"),
+        (3, "object must be a preset name (rigid, partial, rope) or an ObjectParams, got 3"),
+        (None, "or an ObjectParams, got None"),
+    ],
+)
+def test_set_object_rejects_other_values_listing_the_presets(
+    session: Session, preset: Any, message: str
+) -> None:
+    name = session.latest().object_name
+    n0 = session.notice_count
+    session.submit(cmd.SetObject(preset))
+    session.step()
+    assert any(n.startswith("rejected SetObject: ") and message in n for n in _new(session, n0))
+    assert session.latest().object_name == name
+    with pytest.raises((ValueError, TypeError), match="rigid, partial, rope"):
+        cmd.SetObject(preset).object_params()
+
+
+# ------------------------------------------------------------------------ demo and UI
 class _StopError(Exception):
     pass
 

@@ -162,6 +162,7 @@ def run_demo(
         print("\ncocarry demo: stopping", flush=True)
     finally:
         if panel is not None:
+            demo.session.flush_notices()  # a drag's last value, still coalescing, in the file
             path = panel.telemetry.close()
             if path is not None:
                 print(f"cocarry demo: recording saved: {path} (open it with: rerun {path})")

@@ -489,7 +489,8 @@ class Session:
     def notice(self, text: str) -> None:
         """Record a message for the user (shown by the UI, logged by telemetry).
 
-        Stepping thread only (or while no thread steps): readers get notices in snapshots.
+        Call it with the session's lock held (as :meth:`step` and :meth:`recover` do) or while
+        no thread steps; readers get the notices in snapshots.
         """
         self._notices.append(text)
         self.notice_count += 1

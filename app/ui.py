@@ -803,8 +803,14 @@ class DemoUI:
         if factor is not None and self._set_speed is not None:
             self._set_speed(factor)
 
-    def _on_gizmo_event(self, event: Any) -> None:
-        """Drag start/update/end from any client: forward the target, track who drags."""
+    async def _on_gizmo_event(self, event: Any) -> None:
+        """Drag start/update/end from any client: forward the target, track who drags.
+
+        A coroutine on purpose: viser awaits it on its event loop, in the order the messages
+        (and, for a client that leaves mid-drag, the synthesized end) arrive. A plain ``def``
+        runs in viser's thread pool, where an update's callback can run after the end's and
+        re-lock the gizmo until the 3 s stale-drag fallback. Nothing here awaits.
+        """
         try:
             now = time.monotonic()
             phase = getattr(event, "phase", "update")
@@ -814,7 +820,8 @@ class DemoUI:
                     self._dragging.pop(int(cid), None)
                 self._last_user_target_t = now
                 return
-            if cid is not None:
+            if cid is not None and getattr(event, "client", None) is not None:
+                # (an update that arrives from a client already unlisted does not lock)
                 self._dragging[int(cid)] = now
             if phase == "start":
                 return

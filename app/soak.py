@@ -37,7 +37,6 @@ Usage (the ``cocarry`` CLI wires it as ``cocarry soak``)::
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import dataclasses
 import logging
@@ -47,26 +46,21 @@ import shutil
 import socket
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import msgspec
 import numpy as np
-import viser
-import zstandard
-from websockets.sync.client import ClientConnection, connect
 
 from app import commands as cmd
 from app.session import SessionParams
+from app.wsclient import ViserClient, connect
 
 __all__ = [
     "RecordingCheck",
     "Soak",
     "SoakReport",
-    "ViserClient",
     "listening_sockets",
     "main",
     "peak_rss_mb",
@@ -76,8 +70,6 @@ __all__ = [
 
 _LOG = logging.getLogger(__name__)
 
-GIZMO = "/human/gizmo"
-"""Scene name of the hand's transform control (:class:`app.ui.DemoUI`)."""
 _LOOPBACK = ("127.0.0.1", "::1", "::ffff:127.0.0.1")
 
 BAD_TARGETS: tuple[tuple[float, float, float], ...] = (
@@ -147,124 +139,6 @@ def listening_sockets(pid: int | None = None) -> list[tuple[str, int]]:
             ip_hex, port_hex = fields[1].split(":")
             out.append((_hex_ip(ip_hex), int(port_hex, 16)))
     return out
-
-
-# ------------------------------------------------------------------------ websocket client
-class ViserClient:
-    """A raw websocket client of a viser server, speaking its wire protocol like a browser.
-
-    Offers the subprotocol ``viser-v<version>``, reports a camera first (viser registers a
-    client, and runs GUI callbacks for it, only after that) and decodes the server's frames
-    (zstd + msgpack) in a thread, keeping the last ``keep`` messages.
-
-    Args:
-        port: The server's port on 127.0.0.1.
-        keep: How many decoded messages to keep [-].
-        timeout_s: Connection timeout [s].
-    """
-
-    def __init__(self, port: int, keep: int = 2000, timeout_s: float = 20.0) -> None:
-        self.port = int(port)
-        self.ws: ClientConnection = connect(
-            f"ws://127.0.0.1:{self.port}",
-            subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-            max_size=None,
-            open_timeout=timeout_s,
-        )
-        self.messages: collections.deque[dict[str, Any]] = collections.deque(maxlen=keep)
-        self.count = 0
-        """Messages received so far."""
-        self.bytes = 0
-        """Frame bytes received so far."""
-        self.decode_errors = 0
-        self.closed = threading.Event()
-        self._lock = threading.Lock()
-        self._dctx = zstandard.ZstdDecompressor()
-        self._thread = threading.Thread(target=self._read, name="soak-client", daemon=True)
-        self._thread.start()
-        self.send(
-            {
-                "type": "ViewerCameraMessage",
-                "wxyz": [1.0, 0.0, 0.0, 0.0],
-                "position": [1.0, -3.0, 2.0],
-                "fov": 0.9,
-                "near": 0.01,
-                "far": 100.0,
-                "image_height": 600,
-                "image_width": 800,
-                "look_at": [1.5, 0.0, 0.8],
-                "up_direction": [0.0, 0.0, 1.0],
-            }
-        )
-
-    def _read(self) -> None:
-        try:
-            for frame in self.ws:
-                if not isinstance(frame, bytes):
-                    continue
-                self.bytes += len(frame)
-                try:
-                    size = int.from_bytes(frame[0:8], "little")
-                    csize = int.from_bytes(frame[8:16], "little")
-                    inner = self._dctx.decompress(frame[16 : 16 + csize], max_output_size=size)
-                    batch = msgspec.msgpack.decode(inner)
-                except Exception:  # a frame we cannot read is counted, not fatal
-                    self.decode_errors += 1
-                    continue
-                with self._lock:
-                    for m in batch["messages"]:
-                        self.messages.append(m)
-                        self.count += 1
-        except Exception:  # closed
-            pass
-        finally:
-            self.closed.set()
-
-    def snapshot(self) -> list[dict[str, Any]]:
-        """The kept messages, oldest first (a copy)."""
-        with self._lock:
-            return list(self.messages)
-
-    def send(self, message: dict[str, Any]) -> None:
-        """Send one message (msgpack), as the browser does."""
-        self.ws.send(msgspec.msgpack.encode(message))
-
-    def drag(self, position: Any = None, phase: str = "update") -> None:
-        """A gizmo drag message: ``start``, ``update`` (to ``position`` [m]) or ``end``."""
-        if phase == "start":
-            self.send({"type": "TransformControlsDragStartMessage", "name": GIZMO, "owner": ""})
-        elif phase == "end":
-            self.send({"type": "TransformControlsDragEndMessage", "name": GIZMO, "owner": ""})
-        else:
-            self.send(
-                {
-                    "type": "TransformControlsUpdateMessage",
-                    "name": GIZMO,
-                    "wxyz": [1.0, 0.0, 0.0, 0.0],
-                    "position": [float(v) for v in position],
-                    "owner": "",
-                }
-            )
-
-    def set_gui(self, handle: Any, value: Any) -> None:
-        """Set a GUI input's value as a browser would (``GuiUpdateMessage``; buttons: True)."""
-        self.send(
-            {"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": value}}
-        )
-
-    def close(self) -> None:
-        """Close politely (websocket close handshake)."""
-        with contextlib.suppress(Exception):
-            self.ws.close()
-        self._thread.join(5.0)
-
-    def drop(self) -> None:
-        """Vanish without a goodbye (the TCP connection is cut, as by a closed laptop)."""
-        with contextlib.suppress(Exception):
-            self.ws.socket.shutdown(socket.SHUT_RDWR)
-        with contextlib.suppress(Exception):
-            self.ws.socket.close()
-        self._thread.join(5.0)
 
 
 # ------------------------------------------------------------------------ recordings
@@ -598,9 +472,9 @@ class _SoakRun:
         r.rss_start_mb = rss_mb()
         counter = _ErrorCounter(r)
         logging.getLogger().addHandler(counter)
-        r.port = free_port()
-        self.demo = start_demo(host="127.0.0.1", port=r.port, params=self.soak.session,
+        self.demo = start_demo(host="127.0.0.1", port=free_port(), params=self.soak.session,
                                speed=self.soak.speed)  # fmt: skip
+        r.port = self.demo.port  # viser takes the next port if that one was taken meanwhile
         self.session, self.ui, self.runner = self.demo.session, self.demo.ui, self.demo.runner
         self._seq = 0  # every control step since the session started is checked
         self._notice_seen = self.session.notice_count
@@ -666,11 +540,14 @@ class _SoakRun:
 
     # ------------------------------------------------------------------ clients
     def _connect(self) -> None:
-        before = set(self.demo.server.get_clients())
-        client = ViserClient(self.report.port)
-        deadline = time.monotonic() + 20.0  # registered once viser has its camera message
-        while not set(self.demo.server.get_clients()) - before and time.monotonic() < deadline:
-            time.sleep(0.01)
+        """A new client, once viser registered it (its GUI messages count only then)."""
+        try:
+            client = connect(self.demo.server, keep=2000, timeout_s=20.0)
+        except TimeoutError as error:  # a loopback server that cannot take a client
+            self.report.driver_errors += 1
+            if len(self.report.errors) < 20:
+                self.report.errors.append(f"soak client: {error}")
+            return
         self.clients.append(client)
         self.report.connects += 1
 

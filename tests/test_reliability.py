@@ -13,7 +13,6 @@ import dataclasses
 import math
 import subprocess
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,8 +28,9 @@ from app.runner import SessionRunner
 from app.screenshot import free_port
 from app.session import Session, SessionParams
 from app.snapshot import Snapshot
-from app.soak import ViserClient, listening_sockets
+from app.soak import listening_sockets
 from app.ui import DemoUI
+from app.wsclient import ViserClient, connect, wait_until
 
 
 def _fast(**kw: Any) -> SessionParams:
@@ -56,15 +56,6 @@ def _assert_still_steps(session: Session, seconds: float = 0.1) -> Snapshot:
     for name in ("qpos", "f_h", "p_world_ee", "p_world_hand", "p_world_target", "qdot_cmd"):
         assert np.all(np.isfinite(getattr(after, name))), name
     return after
-
-
-def _wait(pred: Any, timeout_s: float = 30.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 @pytest.fixture(scope="module")
@@ -252,12 +243,12 @@ def test_an_exception_in_a_step_is_caught_reset_and_the_loop_goes_on(tmp_path: P
     runner.start()
     tel.start()
     try:
-        _wait(lambda: s.latest().step > 100, what="the loop to run")
+        wait_until(lambda: s.latest().step > 100, what="the loop to run")
         fault = _Fault(s, times=1)
         s.wbc.compute = fault  # type: ignore[method-assign]
-        _wait(lambda: runner.errors == 1, what="the fault")
+        wait_until(lambda: runner.errors == 1, what="the fault")
         after = s.latest().step
-        _wait(lambda: s.latest().step > after + 100, what="the loop to go on")
+        wait_until(lambda: s.latest().step > after + 100, what="the loop to go on")
         assert runner.running and runner.errors == 1 and fault.raised == 1
         assert runner.last_error == "RuntimeError: injected fault"
         snap = s.latest()
@@ -278,12 +269,12 @@ def test_a_fault_in_every_step_falls_back_to_the_start_settings() -> None:
     runner = SessionRunner(s, speed=1.0)
     runner.start()
     try:
-        _wait(lambda: s.latest().step > 50, what="the loop to run")
+        wait_until(lambda: s.latest().step > 50, what="the loop to run")
         s.wbc.compute = _Fault(s, times=10**9)  # type: ignore[method-assign]
-        _wait(lambda: runner.errors >= 2, what="two failures")
+        wait_until(lambda: runner.errors >= 2, what="two failures")
         errors = runner.errors
         after = s.latest().step
-        _wait(lambda: s.latest().step > after + 100, what="the loop to go on")
+        wait_until(lambda: s.latest().step > after + 100, what="the loop to go on")
         assert runner.errors == errors == 2 and runner.running
         assert any("back to the start settings" in n for n in s.latest().notices)
     finally:
@@ -487,10 +478,8 @@ class Rig:
         return int(self.server.get_port())
 
     def client(self) -> ViserClient:
-        before = set(self.server.get_clients())
-        c = ViserClient(self.port)
-        _wait(lambda: bool(set(self.server.get_clients()) - before), what="client registered")
-        return c
+        """A raw websocket client, registered by viser, with the initial state received."""
+        return connect(self.server, keep=None)
 
     def run(self, seconds: float) -> None:
         """Step ``seconds`` of simulated time, rendering every 1/30 s."""
@@ -523,7 +512,7 @@ def _step_until(rig: Rig, pred: Any, what: str) -> None:
         rig.run(0.002)
         return bool(pred())
 
-    _wait(stepped, what=what)
+    wait_until(stepped, what=what)
 
 
 def _arrived(rig: Rig, p: Any) -> bool:
@@ -544,12 +533,12 @@ def test_bad_gizmo_values_from_a_browser(rig: Rig) -> None:
         ):
             n0 = s.notice_count
             client.drag(bad)
-            _wait(lambda bad=bad: _arrived(rig, bad), what="the drag update")
+            wait_until(lambda bad=bad: _arrived(rig, bad), what="the drag update")
             _step_until(rig, lambda m=message, n0=n0: any(n.startswith(m) for n in
                         _new_notices(s, n0)), what=message)  # fmt: skip
             _assert_still_steps(s, 0.05)
         client.drag(None, "end")
-        _wait(lambda: any(m.get("type") == "NotificationShowMessage" and
+        wait_until(lambda: any(m.get("type") == "NotificationShowMessage" and
                           "rejected SetHandTarget" in str(m.get("props", {}).get("body"))
                           for m in client.snapshot()), what="the notification")  # fmt: skip
         target = s.latest().p_world_target
@@ -558,7 +547,7 @@ def test_bad_gizmo_values_from_a_browser(rig: Rig) -> None:
             rig.run(0.01)
             return bool(np.allclose(rig.ui.gizmo.position, s.latest().p_world_target, atol=3e-3))
 
-        _wait(gizmo_back, what="the gizmo back on the session's target")
+        wait_until(gizmo_back, what="the gizmo back on the session's target")
         assert np.all(np.isfinite(target)) and rig.ui.frame_errors == 0
     finally:
         client.close()
@@ -591,7 +580,7 @@ def test_slider_extremes_and_invalid_combinations_from_a_browser(rig: Rig) -> No
             handle = getattr(ui, name)
             n0 = s.notice_count
             client.set_gui(handle, value)
-            _wait(lambda h=handle, v=value: _same(h.value, v), what=f"{name} = {value}")
+            wait_until(lambda h=handle, v=value: _same(h.value, v), what=f"{name} = {value}")
             _step_until(rig, lambda m=message, n0=n0: any(n.startswith(m) for n in
                         _new_notices(s, n0)), what=f"{message} ({name} = {value})")  # fmt: skip
             assert (s.controller.params, s.wbc.params, s.world.human_params,
@@ -625,8 +614,11 @@ def test_ten_switches_per_second_from_a_browser(rig: Rig) -> None:
             ctrl = ("admittance", "aci")[k % 2]
             client.set_gui(ui.object_dropdown, obj)
             client.set_gui(ui.controller_dropdown, ctrl)
-            _wait(lambda o=obj, c=ctrl: (ui.object_dropdown.value, ui.controller_dropdown.value)
-                  == (o, c), what="the switch")  # fmt: skip
+            # viser sets the values, then runs the callbacks in its thread pool (in any
+            # order): each switch reaches the session before the next one is sent.
+            _step_until(rig, lambda o=obj, c=ctrl: (s.latest().object_name,
+                        s.latest().controller) == (o, c), what=f"switch {k}")  # fmt: skip
+            assert (ui.object_dropdown.value, ui.controller_dropdown.value) == (obj, ctrl)
             rig.run(0.1)
         _step_until(rig, lambda: (s.latest().object_name, s.latest().controller)
                     == ("rigid", "aci"), what="the last switch applied")  # fmt: skip
@@ -652,7 +644,7 @@ def test_switching_the_object_mid_drag(rig: Rig) -> None:
         for k in range(1, 21):
             p = start + np.array([0.01 * k, 0.005 * k, 0.0])
             client.drag(p)
-            _wait(lambda p=p: _arrived(rig, p), what="the drag update")
+            wait_until(lambda p=p: _arrived(rig, p), what="the drag update")
             if k == 10:
                 client.set_gui(ui.object_dropdown, "rope")  # lighter: re-tared, robot held
                 _step_until(rig, lambda: s.latest().object_name == "rope", what="the switch")
@@ -681,14 +673,15 @@ def test_a_client_leaving_mid_drag(rig: Rig, how: str) -> None:
     client.drag(None, "start")
     p = start + np.array([0.05, 0.0, 0.0])
     client.drag(p)
-    _wait(lambda: _arrived(rig, p), what="the drag update")
+    wait_until(lambda: _arrived(rig, p), what="the drag update")
     _step_until(rig, lambda: bool(ui._dragging), what="the UI to see the drag")
     getattr(client, how)()
-    _wait(lambda: not rig.server.get_clients(), what="the server to drop the client")
-    # viser unlists the client first, then runs disconnect callbacks (and the synthesized
-    # drag end) on its thread pool: the release follows shortly after, and well before the
+    wait_until(lambda: not rig.server.get_clients(), what="the server to drop the client")
+    # viser unlists the client first, then synthesizes its drag end (the UI's gizmo callback
+    # is a coroutine, awaited on viser's event loop in message order) and runs the disconnect
+    # callbacks on its thread pool: the release follows shortly after, and well before the
     # 3 s stale-drag fallback of the render loop could hide a missing handler.
-    _wait(lambda: not ui._dragging, timeout_s=2.0, what="the drag lock to be released")
+    wait_until(lambda: not ui._dragging, timeout_s=2.0, what="the drag lock to be released")
     goal = start + np.array([0.0, 0.08, 0.0])
     s.submit(cmd.SetHandTarget.of(goal))  # e.g. another client or a reset
 
@@ -696,7 +689,7 @@ def test_a_client_leaving_mid_drag(rig: Rig, how: str) -> None:
         rig.run(0.01)
         return bool(np.allclose(ui.gizmo.position, goal, atol=3e-3))
 
-    _wait(gizmo_follows, what="the gizmo to follow the session again")
+    wait_until(gizmo_follows, what="the gizmo to follow the session again")
     _assert_still_steps(s, 0.1)
     assert ui.frame_errors == 0
 
@@ -706,15 +699,22 @@ def test_many_clients_at_once_on_the_running_demo() -> None:
     get the scene, the loop keeps stepping, and when they all leave the server is empty."""
     demo = start_demo(host="127.0.0.1", port=free_port(), params=_fast())
     clients: list[ViserClient] = []
+    failed: list[str] = []
+
+    def join() -> None:  # all at once: no waiting for one another's registration
+        try:
+            clients.append(ViserClient(demo.port))
+        except Exception as error:
+            failed.append(f"{type(error).__name__}: {error}")
+
     try:
-        threads = [threading.Thread(target=lambda: clients.append(ViserClient(demo.port)))
-                   for _ in range(12)]  # fmt: skip
+        threads = [threading.Thread(target=join) for _ in range(12)]
         for t in threads:
             t.start()
         for t in threads:
-            t.join(30)
-        assert len(clients) == 12
-        _wait(lambda: len(demo.server.get_clients()) == 12, what="12 registered clients")
+            t.join(60)
+        assert len(clients) == 12 and not failed, failed
+        wait_until(lambda: len(demo.server.get_clients()) == 12, what="12 registered clients")
         step0 = demo.session.latest().step
 
         def all_updated() -> bool:
@@ -723,15 +723,15 @@ def test_many_clients_at_once_on_the_running_demo() -> None:
                     .startswith("/mj/") for m in c.snapshot()) for c in clients
             )  # fmt: skip
 
-        _wait(all_updated, timeout_s=60, what="scene updates on every client")
-        _wait(lambda: demo.session.latest().step > step0 + 250, what="the loop to go on")
+        wait_until(all_updated, timeout_s=60, what="scene updates on every client")
+        wait_until(lambda: demo.session.latest().step > step0 + 250, what="the loop to go on")
         for c in clients[::2]:
             c.close()
         for c in clients[1::2]:
             c.drop()
-        _wait(lambda: not demo.server.get_clients(), what="all clients gone")
+        wait_until(lambda: not demo.server.get_clients(), what="all clients gone")
         step1 = demo.session.latest().step
-        _wait(lambda: demo.session.latest().step > step1 + 100, what="the loop to go on")
+        wait_until(lambda: demo.session.latest().step > step1 + 100, what="the loop to go on")
         assert demo.runner.errors == 0 and demo.ui.frame_errors == 0 and demo.runner.running
     finally:
         for c in clients:
@@ -836,10 +836,8 @@ def test_a_disk_filling_up_is_reported_while_recording(tiny_disk_file: Path) -> 
 def test_the_panel_takes_no_text_from_users(rig: Rig) -> None:
     """Nothing in the panel is a free text field, so no path (recording or other) can come
     from user text; recordings get generated names (``app.telemetry.recording_name``)."""
-    client = rig.client()
+    client = rig.client()  # returns once the whole initial state is in
     try:
-        _wait(lambda: client.count > 20, what="the initial GUI state")
-        time.sleep(0.3)
         kinds = {str(m["type"]) for m in client.snapshot() if str(m["type"]).startswith("Gui")}
     finally:
         client.close()

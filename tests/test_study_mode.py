@@ -17,18 +17,13 @@ import itertools
 import json
 import math
 import re
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import msgspec
 import numpy as np
 import pytest
 import viser
-import zstandard
-from websockets.sync.client import ClientConnection, connect
 
 from app import commands as cmd
 from app.experiment import INTERVAL_NAMES, min_jerk, path_waypoints
@@ -59,6 +54,7 @@ from app.study_ui import (
     blind_text,
 )
 from app.ui import DemoUI
+from app.wsclient import connect, wait_until
 
 SCALE = 0.2  # 6 cm down-up, 20 cm square, 2 cm band: reach 1 cm, start zone 5 mm
 PARAMS = StudyModeParams(reps=1, scale=SCALE)
@@ -163,70 +159,7 @@ def _complete(p: Participant, study: StudyMode) -> None:
     raise AssertionError(f"protocol did not finish (state {study.state})")
 
 
-# ------------------------------------------------------------------------ raw viser client
-class RawClient:
-    """A websocket client that keeps every message viser sends (as the browser gets them)."""
-
-    def __init__(self, server: viser.ViserServer) -> None:
-        n0 = len(server.get_clients())
-        self.ws: ClientConnection = connect(
-            f"ws://127.0.0.1:{int(server.get_port())}",
-            subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-            max_size=None,
-            open_timeout=20,
-        )
-        self.messages: list[dict[str, Any]] = []
-        self._lock = threading.Lock()
-        self._dctx = zstandard.ZstdDecompressor()
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
-        camera = {
-            "type": "ViewerCameraMessage",
-            "wxyz": [1.0, 0.0, 0.0, 0.0],
-            "position": [1.0, -3.0, 2.0],
-            "fov": 0.9,
-            "near": 0.01,
-            "far": 100.0,
-            "image_height": 600,
-            "image_width": 800,
-            "look_at": [1.5, 0.0, 0.8],
-            "up_direction": [0.0, 0.0, 1.0],
-        }
-        self.ws.send(msgspec.msgpack.encode(camera))
-        deadline = time.monotonic() + 20
-        while len(server.get_clients()) <= n0 and time.monotonic() < deadline:
-            time.sleep(0.01)
-        # The initial state: everything until nothing more arrives for 0.3 s.
-        last, quiet_since = -1, time.monotonic()
-        while time.monotonic() - quiet_since < 0.3 and time.monotonic() < deadline:
-            n = len(self.snapshot())
-            if n != last:
-                last, quiet_since = n, time.monotonic()
-            time.sleep(0.02)
-        self.initial = last
-        """Messages of the initial state (the rest arrived while the study ran)."""
-
-    def _read(self) -> None:
-        try:
-            for frame in self.ws:
-                assert isinstance(frame, bytes)
-                size = int.from_bytes(frame[0:8], "little")
-                csize = int.from_bytes(frame[8:16], "little")
-                inner = self._dctx.decompress(frame[16 : 16 + csize], max_output_size=size)
-                with self._lock:
-                    self.messages.extend(msgspec.msgpack.decode(inner)["messages"])
-        except Exception:  # closed
-            return
-
-    def snapshot(self) -> list[dict[str, Any]]:
-        with self._lock:
-            return list(self.messages)
-
-    def close(self) -> None:
-        self.ws.close()
-        self._thread.join(5)
-
-
+# ------------------------------------------------------------------------ what a client holds
 def _strings(value: Any) -> Iterator[str]:
     if isinstance(value, str):
         yield value
@@ -297,7 +230,7 @@ def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
     ui = DemoUI(server, session)
     study = StudyMode(session, directory, PARAMS)
     panel = StudyPanel(server, ui, study, owns_study=True)
-    client = RawClient(server)
+    client = connect(server, keep=None)  # registered, initial state received
     texts: list[str] = []
     controllers: set[str] = set()
 
@@ -311,14 +244,14 @@ def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
         # A name is refused with a message and does not stay in the text field.
         panel.id_text.value = "Alice Smith"
         panel.begin_button.value = True  # a press on the server runs the click callbacks
-        _wait(lambda: panel.error_md.visible)
+        wait_until(lambda: panel.error_md.visible, what="the ID error message")
         bad_id_message, id_after_bad = str(panel.error_md.content), str(panel.id_text.value)
         assert study.state == "idle"
         panel.id_text.value = "P01"
         panel.begin_button.value = True
-        _wait(lambda: study.state == "rules")
+        wait_until(lambda: study.state == "rules", what="the rules")
         panel.rules_button.value = True
-        _wait(lambda: study.state == "arming")
+        wait_until(lambda: study.state == "arming", what="arming")
         p = Participant(session, study, submit=ui.session.submit, on_step=frame)
         rejection, rows_before = "", -1
         for _ in range(50):
@@ -334,7 +267,7 @@ def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
                         read_rows(study.questionnaires_path, QUESTIONNAIRE_COLUMNS)[0]
                     )
                     panel.submit_button.value = True
-                    _wait(lambda: panel.error_md.visible)
+                    wait_until(lambda: panel.error_md.visible, what="the refusal")
                     rejection = str(panel.error_md.content)
                     assert study.state == "questionnaire"
                 lik, tlx = _answers(len(texts))
@@ -344,27 +277,28 @@ def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
                     h.value = str(v)
                 before = study.questionnaire_controller
                 panel.submit_button.value = True
-                _wait(lambda b=before: study.questionnaire_controller != b)
+                wait_until(lambda b=before: study.questionnaire_controller != b,
+                           what="the questionnaire stored")  # fmt: skip
             elif s == "after_familiarisation":
                 frame()
                 panel.continue_button.value = True
-                _wait(lambda: study.state != "after_familiarisation")
+                wait_until(lambda: study.state != "after_familiarisation", what="continue")
             elif s == "after_trial":
                 frame()
                 panel.next_button.value = True
-                _wait(lambda: study.state != "after_trial")
+                wait_until(lambda: study.state != "after_trial", what="next")
             else:
                 p.run()
         assert study.state == "finished"
         frame()
-        time.sleep(0.5)  # the last messages reach the client
+        client.sync(server)  # everything sent so far has reached the client
         dd = ui.controller_dropdown
         dropdown = (tuple(dd.options), str(dd.value), bool(dd.visible), bool(dd.disabled))
         messages = client.snapshot()
         yield UIRun(
             directory=directory,
             messages=messages,
-            initial=client.initial,
+            initial=int(client.initial or 0),
             gui=_gui_state(messages),
             snapshot_controllers=controllers,
             panel_texts=texts,
@@ -381,15 +315,6 @@ def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
         panel.close()
         ui.close()
         server.stop()
-
-
-def _wait(pred: Any, timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return
-        time.sleep(0.005)
-    raise AssertionError("timed out")
 
 
 def _rrd_steps(path: Path) -> np.ndarray:
@@ -699,10 +624,13 @@ def test_attach_study_on_a_running_demo_blinds_it_and_close_restores_it(tmp_path
             assert tuple(ui.controller_dropdown.options) == (BLIND_OPTION,)
             assert not ui.controller_dropdown.visible and not ui.status.visible
             ui.session.submit(cmd.SetController("admittance"))  # the demo panel cannot switch
+            step = demo.session.latest().step
             panel.id_text.value = "P03"
             panel.begin_button.value = True
-            _wait(lambda: panel.study.state == "rules")  # the panel's own thread refreshes
-            _wait(lambda: panel.rules_md.visible)
+            wait_until(lambda: panel.study.state == "rules", what="the rules")
+            wait_until(lambda: panel.rules_md.visible, what="the panel's thread to show them")
+            # A command submitted before ``step`` is applied by the step after it.
+            wait_until(lambda: demo.session.latest().step > step + 1, what="the loop to step")
             assert demo.session.latest().controller == "aci"
         finally:
             panel.close()

@@ -3,8 +3,9 @@
 Two set-ups: ``rig`` builds Session + ViserServer + DemoUI and the test steps the session and
 renders frames itself (deterministic, in simulated time); ``start_demo`` is the product's
 full stack (real-time runner and render thread) for the HTTP, websocket and port checks.
-Raw websocket clients speak viser's wire protocol (subprotocol ``viser-v<version>``, zstd +
-msgpack frames from the server, plain msgpack messages to it).
+Raw websocket clients (:mod:`app.wsclient`) speak viser's wire protocol like a browser.
+Whatever viser does in its own threads (GUI and gizmo callbacks, disconnects) is awaited
+with a deadline on the condition itself, never with a fixed sleep.
 """
 
 from __future__ import annotations
@@ -21,12 +22,9 @@ import urllib.request
 from collections.abc import Iterator
 from typing import Any
 
-import msgspec
 import numpy as np
 import pytest
 import viser
-import zstandard
-from websockets.sync.client import ClientConnection, connect
 
 from app import commands as cmd
 from app.demo import start_demo
@@ -43,101 +41,10 @@ from app.ui import (
     alpha_rgb,
     track_waypoints,
 )
-
-GIZMO = "/human/gizmo"
-
-
-# ------------------------------------------------------------------------ raw viser client
-class RawClient:
-    """A websocket client that decodes every server frame into viser message dicts.
-
-    Like the browser it first reports its camera: viser registers a client (and runs GUI
-    callbacks for it) only after that first camera message.
-    """
-
-    def __init__(self, server: viser.ViserServer) -> None:
-        port = int(server.get_port())
-        n_before = len(server.get_clients())
-        self.ws: ClientConnection = connect(
-            f"ws://127.0.0.1:{port}",
-            subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-            max_size=None,
-            open_timeout=20,
-        )
-        self.messages: collections.deque[dict[str, Any]] = collections.deque(maxlen=200_000)
-        self.count = 0
-        self._lock = threading.Lock()
-        self._dctx = zstandard.ZstdDecompressor()
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
-        self.send(
-            {
-                "type": "ViewerCameraMessage",
-                "wxyz": [1.0, 0.0, 0.0, 0.0],
-                "position": [1.0, -3.0, 2.0],
-                "fov": 0.9,
-                "near": 0.01,
-                "far": 100.0,
-                "image_height": 600,
-                "image_width": 800,
-                "look_at": [1.5, 0.0, 0.8],
-                "up_direction": [0.0, 0.0, 1.0],
-            }
-        )
-        _wait(lambda: len(server.get_clients()) > n_before, what="viser to register the client")
-
-    def _read(self) -> None:
-        try:
-            for frame in self.ws:
-                assert isinstance(frame, bytes)
-                size = int.from_bytes(frame[0:8], "little")
-                csize = int.from_bytes(frame[8:16], "little")
-                inner = self._dctx.decompress(frame[16 : 16 + csize], max_output_size=size)
-                batch = msgspec.msgpack.decode(inner)
-                with self._lock:
-                    for m in batch["messages"]:
-                        self.messages.append(m)
-                        self.count += 1
-        except Exception:  # closed
-            return
-
-    def snapshot(self) -> list[dict[str, Any]]:
-        with self._lock:
-            return list(self.messages)
-
-    def send(self, message: dict[str, Any]) -> None:
-        self.ws.send(msgspec.msgpack.encode(message))
-
-    def drag_gizmo(self, position: np.ndarray, phase: str = "update") -> None:
-        if phase == "start":
-            self.send({"type": "TransformControlsDragStartMessage", "name": GIZMO, "owner": ""})
-        elif phase == "end":
-            self.send({"type": "TransformControlsDragEndMessage", "name": GIZMO, "owner": ""})
-        else:
-            self.send(
-                {
-                    "type": "TransformControlsUpdateMessage",
-                    "name": GIZMO,
-                    "wxyz": [1.0, 0.0, 0.0, 0.0],
-                    "position": [float(v) for v in position],
-                    "owner": "",
-                }
-            )
-
-    def close(self) -> None:
-        self.ws.close()
-        self._thread.join(5)
+from app.wsclient import GIZMO, connect, wait_until
 
 
-def _wait(pred: Any, timeout_s: float = 20.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-
-
+# ------------------------------------------------------------------------ helpers
 def _scene_updates(messages: list[dict[str, Any]], prefix: str) -> int:
     return sum(
         1
@@ -246,20 +153,28 @@ def test_geom_renderer_poses_equal_mujoco_forward_kinematics(rig: Rig) -> None:
 
 
 # ------------------------------------------------------------------------ served page, GUI
+def _listens(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
 def test_page_is_served_and_port_is_freed_on_stop() -> None:
-    port = free_port()
-    demo = start_demo(host="127.0.0.1", port=port)
+    # Port 0: the OS picks one. (A port from free_port() can be taken by another process on a
+    # shared machine before viser binds it, and viser then silently takes the next one.)
+    demo = start_demo(host="127.0.0.1", port=0)
+    port = demo.port
     try:
-        assert demo.port == port
+        assert port > 0 and demo.url == f"http://127.0.0.1:{port}"
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=20) as response:
             assert response.status == 200
             body = response.read().decode("utf-8", "replace")
         assert "<html" in body.lower()
     finally:
         demo.stop()
-    with socket.socket() as s:  # nothing listens any more
-        s.settimeout(2)
-        assert s.connect_ex(("127.0.0.1", port)) != 0
+    # viser's stop() waits at most 1 s for its server thread (its own comment: ~0.5 s of
+    # wind-down under heavy GIL contention): the socket may close just after it returns.
+    wait_until(lambda: not _listens(port), timeout_s=10.0, what="the port to be closed")
     again = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
     try:
         assert again.get_port() == port  # viser would move to the next port if it were taken
@@ -288,10 +203,8 @@ def test_gui_has_the_controls(rig: Rig) -> None:
     assert tuple(ui.speed_dropdown.options) == tuple(SPEED_OPTIONS)
     assert sorted(SPEED_OPTIONS.values()) == [0.25, 0.5, 1.0, 2.0]
     assert (ui.deformability_slider.min, ui.deformability_slider.max) == (0.0, 1.0)
-    client = RawClient(rig.server)
+    client = connect(rig.server, keep=None)  # returns once the whole initial state is in
     try:
-        _wait(lambda: client.count > 20, what="the initial GUI state")
-        time.sleep(0.5)
         labels = {
             str(m.get("props", {}).get("label"))
             for m in client.snapshot()
@@ -364,25 +277,31 @@ def test_object_dropdown_switches_the_object_within_half_a_second(rig: Rig, sour
     assert before.object_name == "partial"
     joints = [j for j in range(s.model.njnt) if str(s.model.joint(j).name).startswith("obj_j")]
     k_before = s.model.jnt_stiffness[joints].copy()
-    client = RawClient(rig.server) if source == "client" else None
+    client = connect(rig.server, keep=None) if source == "client" else None
+    # The 0.5 s run from when the UI hands the command to the session: a client's update
+    # sets the dropdown's value first and runs its callback later, in viser's thread pool.
+    submitted = threading.Event()
+    submit = s.submit
+
+    def spy(command: cmd.Command) -> None:
+        submit(command)
+        if isinstance(command, cmd.SetObject):
+            submitted.set()
+
+    s.submit = spy  # type: ignore[method-assign]
     try:
         if client is None:
-            rig.ui.object_dropdown.value = "rope"
+            rig.ui.object_dropdown.value = "rope"  # server side: callbacks run right here
         else:
-            client.send(
-                {
-                    "type": "GuiUpdateMessage",
-                    "uuid": rig.ui.object_dropdown._impl.uuid,
-                    "updates": {"value": "rope"},
-                }
-            )
-            _wait(lambda: rig.ui.object_dropdown.value == "rope", what="the dropdown update")
+            client.set_gui(rig.ui.object_dropdown, "rope")
+        wait_until(submitted.is_set, what="the dropdown's SetObject to reach the session")
         t0 = s.latest().t_s
         while s.latest().object_name != "rope":
             s.step()
             assert s.latest().t_s - t0 <= 0.5, "object not switched within 0.5 s of sim time"
         rig.ui.render_once()
     finally:
+        del s.submit
         if client is not None:
             client.close()
     after = s.latest()
@@ -403,20 +322,20 @@ def test_gizmo_drag_half_a_metre_away_makes_the_robot_follow(rigid_rig: Rig) -> 
     s = rig.session
     before = s.latest()
     start = before.p_world_target.copy()
-    client = RawClient(rig.server)
+    client = connect(rig.server, keep=None)
     try:
-        client.drag_gizmo(start, "start")
+        client.drag(start, "start")
         n = 40  # 20 Hz, like the browser's throttled drag messages
         for k in range(1, n + 1):
             u = k / n
             p = start + np.array([0.5 * (10 * u**3 - 15 * u**4 + 6 * u**5), 0.0, 0.0])
-            client.drag_gizmo(p)
-            _wait(
+            client.drag(p)
+            wait_until(
                 lambda p=p: np.allclose(rig.ui.gizmo.position, p, atol=1e-6),
                 what="the gizmo update to reach the server",
             )
             rig.run(0.05)
-        client.drag_gizmo(p, "end")
+        client.drag(p, "end")
         rig.run(2.0)
     finally:
         client.close()
@@ -444,31 +363,31 @@ def test_gizmo_follows_the_session_when_nobody_drags(rig: Rig) -> None:
 
 def test_bad_browser_input_does_not_crash(rig: Rig) -> None:
     s, ui = rig.session, rig.ui
-    client = RawClient(rig.server)
+    client = connect(rig.server, keep=None)
     try:
         for bad in ([math.nan, 0.0, 1.0], [math.inf, 0.0, 0.0], [1e9, -1e9, 1e9]):
-            client.drag_gizmo(np.array(bad))
-            _wait(
+            client.drag(np.array(bad))
+            wait_until(
                 lambda bad=bad: np.array_equal(
                     np.asarray(ui.gizmo.position), np.asarray(bad), equal_nan=True
                 ),
                 what="the bad update to arrive",
             )
             rig.run(0.05)
-        client.send(
-            {
-                "type": "GuiUpdateMessage",
-                "uuid": ui.object_dropdown._impl.uuid,
-                "updates": {"value": "no-such-object"},
-            }
-        )
-        time.sleep(0.3)
+        client.set_gui(ui.object_dropdown, "no-such-object")
+
+        def object_rejected() -> bool:  # the callback runs in viser's thread pool
+            rig.run(0.002)
+            return any(n.startswith("rejected SetObject") for n in s.latest().notices)
+
+        wait_until(object_rejected, what="the unknown object to be rejected")
         rig.run(0.1)
     finally:
         client.close()
     snap = s.latest()
     assert np.all(np.isfinite(snap.qpos)) and np.all(np.isfinite(snap.p_world_target))
-    assert any("rejected" in n or "clamped" in n for n in snap.notices)
+    assert any("rejected SetHandTarget" in n or "clamped" in n for n in snap.notices)
+    assert snap.object_name == "partial"
     assert ui.frame_errors == 0
 
 
@@ -479,8 +398,8 @@ def test_two_websocket_clients_both_receive_scene_updates() -> None:
     demo = start_demo(host="127.0.0.1", port=free_port())
     a = b = None
     try:
-        a, b = RawClient(demo.server), RawClient(demo.server)
-        _wait(
+        a, b = connect(demo.server, keep=None), connect(demo.server, keep=None)
+        wait_until(
             lambda: (
                 _scene_updates(a.snapshot(), "/mj/") > 10
                 and _scene_updates(b.snapshot(), "/mj/") > 10
@@ -491,9 +410,9 @@ def test_two_websocket_clients_both_receive_scene_updates() -> None:
         labels_a = _scene_updates(a.snapshot(), "/labels/")
         assert labels_a > 0
         target = demo.session.latest().p_world_target + np.array([0.0, 0.05, 0.0])
-        a.drag_gizmo(target, "start")
-        a.drag_gizmo(target)
-        a.drag_gizmo(target, "end")
+        a.drag(target, "start")
+        a.drag(target)
+        a.drag(target, "end")
 
         def b_saw_gizmo_move() -> bool:
             for m in b.snapshot():
@@ -505,8 +424,8 @@ def test_two_websocket_clients_both_receive_scene_updates() -> None:
                     return True
             return False
 
-        _wait(b_saw_gizmo_move, timeout_s=30, what="client b to see a's drag")
-        _wait(
+        wait_until(b_saw_gizmo_move, timeout_s=30, what="client b to see a's drag")
+        wait_until(
             lambda: np.allclose(demo.session.latest().p_world_target, target, atol=1e-6),
             timeout_s=30,
             what="the session to take the dragged target",

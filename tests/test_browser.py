@@ -97,7 +97,8 @@ def browser() -> Iterator[Browser]:
 
 def test_page_loads_and_the_webgl_canvas_is_not_blank(browser: Browser) -> None:
     assert browser.first_render_std >= 8.0
-    assert browser.page.get_by_text("Connected").count() >= 1
+    connected = browser.page.get_by_text("Connected")
+    _wait(lambda: connected.count() >= 1, "the page to say it is connected")
     assert len(browser.demo.server.get_clients()) == 1
     assert browser.demo.ui.frame_errors == 0
 
@@ -183,11 +184,16 @@ def test_dragging_the_gizmo_moves_the_hand_target(browser: Browser) -> None:
         return bool(at_eye and np.allclose(cam.look_at, target, atol=1e-3))
 
     _wait(camera_arrived, "the browser's camera to point at the gizmo")
-    column = _red_arrow_column(scene_canvas_png(page))
-    if column is None:  # one more frame
-        time.sleep(1.0)
+    found: list[int] = []
+
+    def arrow_drawn() -> bool:  # the reported camera may be drawn a frame or more later
         column = _red_arrow_column(scene_canvas_png(page))
-    assert column is not None, "the gizmo's x arrow is not right of the canvas centre"
+        if column is not None:
+            found.append(column)
+        return column is not None
+
+    _wait(arrow_drawn, "the gizmo's x arrow right of the canvas centre (from the new camera)")
+    column = found[-1]
     box = page.locator("canvas").first.bounding_box()
     assert box is not None
     x0, y0 = box["x"] + column, box["y"] + box["height"] // 2

@@ -7,9 +7,9 @@ Assembly
 * The object (:mod:`scenes.objects`) is rooted in the robot hand's subtree: its first
   segment ``obj_seg0`` sits at the robot's ``grasp`` site and hangs from the hand through the
   ball joint ``obj_grip``, a rotational spring-damper standing for the SoftHand's compliant
-  grasp (default 1000 N·m/rad, 10 N·m·s/rad; the translational compliance is the arm
-  servos'). The F/T sensor therefore measures the hand, the object and everything the human
-  transmits through it.
+  grasp (default 20 000 N·m/rad, 200 N·m·s/rad, see :class:`GripParams`; the
+  translational compliance is the arm servos'). The F/T sensor therefore measures the hand,
+  the object and everything the human transmits through it.
 * The human hand (:mod:`scenes.human`, slides + wrist ball joint) holds the other end: a
   site-to-site ``weld`` ``obj_end_human`` ↔ ``human_grip`` (the sites are made to coincide,
   no ``relpose``, so there is no preload from ``qpos0``). The weld itself is nearly rigid
@@ -81,11 +81,20 @@ __all__ = [
 class GripParams:
     """How the two hands hold the object's ends."""
 
-    robot_stiffness_nm_rad: float = 1000.0
+    robot_stiffness_nm_rad: float = 20000.0
     """Rotational stiffness of the robot's (SoftHand) grasp, ball joint ``obj_grip``
-    [N·m/rad]. With 300 a rigid object transmitted only 28 % of the pull force sideways."""
-    robot_damping_nms_rad: float = 10.0
-    """Rotational damping of the robot's grasp [N·m·s/rad]."""
+    [N·m/rad]. A hand closed around a rod resists rotation far more than it yields in
+    translation. With 300 a rigid object transmitted only 28 % of the pull force sideways;
+    with 1000 the far end of a 1.1 m rigid rod moved F L² / k ≈ 5-10 mm before the robot
+    did, which the reference generator reads as deformation: rigid ACI alpha 0.46 in
+    ``lower_lift`` (subjects 1-4, seed 0), 0.15 with 20 000 (0.19 with 10 000, 0.14 with
+    30 000)."""
+    robot_damping_nms_rad: float = 200.0
+    """Rotational damping of the robot's grasp [N·m·s/rad]: 0.01 s times the stiffness, the
+    ratio of the object's hinges, which keeps the explicit spring stable at dt = 2 ms
+    (c >= k dt) on the lightest first segment (a rope's); damping ratio ≈ 0.6 with a rigid
+    rod and the human hand (≈ 1.6 kg·m² about the grasp). The alpha of the rigid rod is
+    the same within 0.01 for 50-300 at 20 000."""
     human_weld_solref: tuple[float, float] = (0.005, 1.0)
     """solref (time constant [s], damping ratio) of the human-end weld."""
     human_weld_solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)

@@ -8,18 +8,23 @@ Directions: pull = +x (away from the robot, along the object), push = -x, left/r
 lift/lower = ±z.
 
 Measured here (dt 2 ms, discrete integrator, N = 16, human 500 N/m / 40 N·s/m, grip
-1000 N·m/rad, wrist 20 N·m/rad) [N] and % of rigid in the same direction:
+20 000 N·m/rad, wrist 20 N·m/rad) [N] and % of rigid in the same direction:
 
 =========  ===============  ===============  ===============
 direction  rigid            partial          rope
 =========  ===============  ===============  ===============
 pull       49.5 (100 %)     47.9 (97 %)      48.5 (98 %)
 push       49.5 (100 %)     19.9 (40 %)      3.2 (6 %)
-left       23.9 (100 %)     19.2 (80 %)      1.1 (4 %)
-right      23.9 (100 %)     19.2 (80 %)      1.1 (4 %)
-lift       27.6 (100 %)     2.2 (8 %)        0.7 (3 %)
-lower      27.7 (100 %)     3.5 (13 %)       1.4 (5 %)
+left       40.2 (100 %)     27.5 (69 %)      1.1 (3 %)
+right      40.2 (100 %)     27.5 (69 %)      1.1 (3 %)
+lift       39.4 (100 %)     2.2 (6 %)        0.7 (2 %)
+lower      39.4 (100 %)     3.6 (9 %)        1.4 (4 %)
 =========  ===============  ===============  ===============
+
+Before (grip 1000 N·m/rad, base yaw kv 1500 N·m·s/rad) the rigid rod pivoted in the hand
+and the held base yawed under the sideways load: rigid 23.9 N sideways, 27.6 N lift/lower,
+partial 19.2 N sideways, the rest as above. The stiffer yaw drive alone gave 28.1 N
+sideways (rigid), the stiffer grip the rest.
 
 Run ``.venv/bin/python tests/test_transmission.py`` to print the table and the ``mj_step``
 time per preset.
@@ -111,7 +116,7 @@ def format_table() -> str:
 
 
 def test_rigid_transmits_in_all_directions() -> None:
-    """Rigid: ≈ the full 50 N spring force on pull/push (49.5 N), 24-28 N sideways and
+    """Rigid: ≈ the full 50 N spring force on pull/push (49.5 N), ≈ 40 N sideways and
     vertically (the rotational grip compliance lets the rod pivot a little)."""
     t = transmission_table()
     print("\n" + format_table())
@@ -121,14 +126,14 @@ def test_rigid_transmits_in_all_directions() -> None:
 
 
 def test_rope_transmits_only_when_pulled_taut() -> None:
-    """Rope: pull 98 % of rigid (taut), push 6 %, side 4 %, lift/lower 3-5 %."""
+    """Rope: pull 98 % of rigid (taut), push 6 %, side 3 %, lift/lower 2-4 %."""
     assert _ratio("rope", "pull") > 0.6
     for d in ("push", "left", "right", "lift", "lower"):
         assert _ratio("rope", d) < 0.2, d
 
 
 def test_partial_transmits_on_pull_and_little_vertically() -> None:
-    """Partial: pull 97 % of rigid, push 40 % (buckles), lift/lower 8-13 %, side 80 %."""
+    """Partial: pull 97 % of rigid, push 40 % (buckles), lift/lower 6-9 %, side 69 %."""
     t = transmission_table()
     assert _ratio("partial", "pull") >= 0.8
     for d in ("lift", "lower"):

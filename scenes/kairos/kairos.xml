@@ -3,7 +3,14 @@
 
   * Omnidirectional base (SUMMIT-XL STEEL class, 1.0 x 0.7 x 0.5 m, 120 kg) on planar joints
     base_x, base_y (world axes) and base_yaw, driven by velocity actuators
-    (|v| <= 1 m/s, |yaw rate| <= 1.5 rad/s).
+    (|v| <= 1 m/s, |yaw rate| <= 1.5 rad/s). Their gains kv stand for the drives' velocity
+    loops and give every axis the same bandwidth kv / inertia ≈ 630 rad/s (planar 100 000
+    N·s/m on ≈ 158 kg, yaw 18 000 N·m·s/rad on ≈ 29 kg·m² at home, arm included). A P-only
+    loop lets a disturbance torque tau through as a yaw-rate error tau / kv: with the
+    earlier yaw kv 1500 the human's pull on the carried object (≈ 10 N·m about the base)
+    turned the base ≈ 4 mrad/s off its command while it turned sideways, ≈ 13 mrad of
+    end-effector yaw per 1 m sideways move (≈ 14 mm at the far end of the object), which
+    the whole-body task (orientation gain 0.1 1/s) removed only slowly.
   * UR16e arm with the real DH kinematics (d1 0.1807, a2 -0.4784, a3 -0.36, d4 0.17415,
     d5 0.11985, d6 0.11655 m): every link body sits in its standard-DH frame, so the joint
     axis is the body's local z. The arm base is turned 180 deg about z, as on a real UR
@@ -38,7 +45,7 @@
       </default>
       <default class="base_yaw">
         <joint damping="5" armature="2"/>
-        <velocity kv="1500" forcerange="-1000 1000" ctrlrange="-1.5 1.5"/>
+        <velocity kv="18000" forcerange="-1000 1000" ctrlrange="-1.5 1.5"/>
       </default>
       <default class="ur_size4">
         <joint axis="0 0 1" range="-6.2832 6.2832" armature="1" damping="2" actuatorgravcomp="true"/>

@@ -31,7 +31,7 @@
       </default>
       <default class="base_yaw">
         <joint armature="2" damping="5"/>
-        <general ctrlrange="-1.5 1.5" forcerange="-1000 1000" input="vel" biastype="affine" gainprm="1500" biasprm="0 0 -1500"/>
+        <general ctrlrange="-1.5 1.5" forcerange="-1000 1000" input="vel" biastype="affine" gainprm="18000" biasprm="0 0 -18000"/>
       </default>
       <default class="ur_size4">
         <joint range="-6.2832 6.2832" actuatorgravcomp="true" armature="1" damping="2"/>
@@ -134,7 +134,7 @@
                         <site name="ee" size="0.015" pos="0 0 0.15" quat="0 1 0 0" group="4" rgba="0.2 0.9 0.2 1"/>
                         <site name="grasp" size="0.01" pos="0 0 0.15" quat="0 1 0 0" group="4" rgba="0.2 0.2 0.9 1"/>
                         <body name="obj_seg0" pos="0 0 0.15" quat="0 1 0 0">
-                          <joint name="obj_grip" type="ball" stiffness="1000" damping="10"/>
+                          <joint name="obj_grip" type="ball" stiffness="20000" damping="200"/>
                           <geom name="obj_geom0" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.75 0.77 0.8 1" mass="0.0625"/>
                           <site name="obj_end_robot" size="0.008" group="4"/>
                           <site name="marker_robot" size="0.021" pos="0.05 0 0" group="2" rgba="0.1 0.8 0.3 1"/>

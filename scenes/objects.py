@@ -25,11 +25,16 @@ Default segment count: N = 16 (≈ 50-80 µs per ``mj_step`` in the full world o
 machine; the closed-loop prototype calibrated the ``partial`` preset at N = 16; N = 20 moved
 its push buckling).
 
-Calibration of ``partial`` (physical parameters only): EI_vert 0.7 / EI_lat 300 N·m² gave
-the paper's alpha per interval in the closed-loop prototype (``aci-closed-loop.md``). Its
-F/T transmission (``tests/test_transmission.py``, % of rigid): pull 97, push 40 (buckles),
-sideways 80, lift/lower 8-13. Lower EI_lat lowers the sideways share (30: 59 %, 100: 76 %,
-with EI_vert 0.7) but raised the sideways alpha above the paper's there.
+Calibration of ``partial`` (physical parameters only): EI_vert 0.7 / EI_lat 120 N·m². The
+closed-loop prototype (``aci-closed-loop.md``) found EI_vert 0.7 / EI_lat 300 for the
+paper's alpha per interval, and so did this project while its robot's base yaw drive leaked
+(velocity gain 1500 N·m·s/rad) and its grip was 1000 N·m/rad: both made the *robot* look
+sideways-compliant, which the reference generator counted as deformation of the object.
+With the stiffer yaw drive and grip (``scenes/kairos/kairos.xml``, :class:`scenes.world.
+GripParams`) EI_lat 300 gave a sideways alpha of 0.40 / 0.41 (right / left, ACI, subjects
+1-4, seed 0) and EI_lat 120 gave 0.62 / 0.62 (the paper ≈ 0.6); lower_lift, pull and push
+did not change (0.74 / 0.04 / 0.07). Its F/T transmission (``tests/test_transmission.py``,
+% of rigid): pull 97, push 40 (buckles), sideways ≈ 50, lift/lower 6-9.
 
 Presets (same length 1.1 m, radius 15 mm and N, so switching between them is a parameter
 change at runtime; mass 1.0 kg, the rope 0.25 kg, held with 0.2 m of slack, see
@@ -39,7 +44,7 @@ change at runtime; mass 1.0 kg, the rope 0.25 kg, held with 0.2 m of slack, see
 preset    EI vertical [N·m²]     EI lateral [N·m²]     meaning
 ========  =====================  ====================  ==========================================
 rigid     7000                   7000                  aluminium profile (40x40 mm class)
-partial   0.7                    300                   the paper's flat strip: sags and buckles
+partial   0.7                    120                   the paper's flat strip: sags and buckles
                                                        vertically, stiffer sideways
 rope      1e-3                   1e-3                  negligible bending stiffness
 ========  =====================  ====================  ==========================================
@@ -99,7 +104,7 @@ class ObjectParams:
     """Number of capsules N (N - 1 hinge pairs). Changing it changes the topology."""
     ei_vertical_nm2: float = 0.7
     """Bending stiffness about the local y axis (sag, lift/lower, push buckling) [N·m²]."""
-    ei_lateral_nm2: float = 300.0
+    ei_lateral_nm2: float = 120.0
     """Bending stiffness about the local z axis (sideways) [N·m²]."""
     damping_per_stiffness_s: float = 0.01
     """Joint damping per unit joint stiffness r in ``c = max(c_min, r k)`` [s]."""
@@ -157,7 +162,7 @@ OBJECT_PRESETS: Mapping[str, ObjectParams] = {
     "rigid": ObjectParams(
         name="rigid", ei_vertical_nm2=7000.0, ei_lateral_nm2=7000.0, rgba=(0.75, 0.77, 0.8, 1.0)
     ),
-    "partial": ObjectParams(name="partial", ei_vertical_nm2=0.7, ei_lateral_nm2=300.0),
+    "partial": ObjectParams(name="partial", ei_vertical_nm2=0.7, ei_lateral_nm2=120.0),
     "rope": ObjectParams(
         name="rope",
         mass_kg=0.25,

@@ -77,7 +77,7 @@ def test_deformability_map() -> None:
     # log-linear: halfway between rigid (0) and partial (0.5) is the geometric mean.
     ei_v, ei_l = bending_from_deformability(0.25)
     assert ei_v == pytest.approx(np.sqrt(7000.0 * 0.7))
-    assert ei_l == pytest.approx(np.sqrt(7000.0 * 300.0))
+    assert ei_l == pytest.approx(np.sqrt(7000.0 * 120.0))
     ds = np.linspace(0, 1, 41)
     eis = np.array([bending_from_deformability(d) for d in ds])
     assert np.all(np.diff(eis, axis=0) <= 1e-12), "stiffness falls monotonically with d"
@@ -91,7 +91,7 @@ def test_joint_stiffness_and_damping_rule() -> None:
     p = OBJECT_PRESETS["partial"]
     k_v, k_l = joint_stiffness(p)
     assert k_v == pytest.approx(0.7 * 16 / 1.1)
-    assert k_l == pytest.approx(300.0 * 16 / 1.1)
+    assert k_l == pytest.approx(120.0 * 16 / 1.1)
     assert joint_damping(p, k_l) == pytest.approx(0.01 * k_l)
     assert joint_damping(p, 1e-3) == pytest.approx(0.005)  # floor c_min
 

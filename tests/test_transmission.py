@@ -15,16 +15,17 @@ direction  rigid            partial          rope
 =========  ===============  ===============  ===============
 pull       49.5 (100 %)     47.9 (97 %)      48.5 (98 %)
 push       49.5 (100 %)     19.9 (40 %)      3.2 (6 %)
-left       40.2 (100 %)     27.5 (69 %)      1.1 (3 %)
-right      40.2 (100 %)     27.5 (69 %)      1.1 (3 %)
+left       40.2 (100 %)     19.1 (47 %)      1.1 (3 %)
+right      40.2 (100 %)     19.1 (47 %)      1.1 (3 %)
 lift       39.4 (100 %)     2.2 (6 %)        0.7 (2 %)
 lower      39.4 (100 %)     3.6 (9 %)        1.4 (4 %)
 =========  ===============  ===============  ===============
 
 Before (grip 1000 N·m/rad, base yaw kv 1500 N·m·s/rad) the rigid rod pivoted in the hand
 and the held base yawed under the sideways load: rigid 23.9 N sideways, 27.6 N lift/lower,
-partial 19.2 N sideways, the rest as above. The stiffer yaw drive alone gave 28.1 N
-sideways (rigid), the stiffer grip the rest.
+the rest as above. The stiffer yaw drive alone gave 28.1 N sideways (rigid), the stiffer grip
+the rest. ``partial`` (EI_lat 300 then, 120 now, see :mod:`scenes.objects`) gave 19.2 N
+sideways then, 27.5 N with EI_lat 300 and the stiffer robot, 19.1 N now.
 
 Run ``.venv/bin/python tests/test_transmission.py`` to print the table and the ``mj_step``
 time per preset.
@@ -133,7 +134,7 @@ def test_rope_transmits_only_when_pulled_taut() -> None:
 
 
 def test_partial_transmits_on_pull_and_little_vertically() -> None:
-    """Partial: pull 97 % of rigid, push 40 % (buckles), lift/lower 6-9 %, side 69 %."""
+    """Partial: pull 97 % of rigid, push 40 % (buckles), lift/lower 6-9 %, side 47 %."""
     t = transmission_table()
     assert _ratio("partial", "pull") >= 0.8
     for d in ("lift", "lower"):

@@ -71,6 +71,7 @@ TARGETS = {
     "rtf_partial": 10.0,
     "rtf_rope_n40": 4.0,
     "object_switch_ms": 200.0,
+    "telemetry_ratio": 0.10,
 }
 """The issue's targets: ratios are upper bounds, real-time factors lower bounds."""
 
@@ -94,11 +95,13 @@ class BenchConfig:
     render_frames: int
     """Rendered frames per client count (paced at 30 Hz)."""
     telemetry_sim_s: float
-    """Simulated time recorded for the telemetry cost [s]."""
+    """Simulated time of each telemetry-cost run [s]."""
     interactive_s: float
     """Wall time of the interactive demo run [s]; 0 skips it."""
     segment_counts: tuple[int, ...] = (10, 20, 40)
     """Rope segment counts of the ``mj_step`` scan."""
+    telemetry_repeats: int = 1
+    """Runs of each telemetry mode (alternating the order of the modes); medians reported."""
     label: str = "custom"
     """``full``, ``quick`` or ``custom`` (in the report's ``meta``)."""
 
@@ -113,8 +116,9 @@ class BenchConfig:
             rtf_sim_s=4.0,
             switch_repeats=5,
             render_frames=90,
-            telemetry_sim_s=3.0,
+            telemetry_sim_s=6.0,
             interactive_s=4.0,
+            telemetry_repeats=3,
             label="full",
         )
 
@@ -146,6 +150,10 @@ def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
         "p95_us": float(np.percentile(a, 95) * 1e6),
         "n": int(a.size),
     }
+
+
+def _median_of(values: list[float]) -> float:
+    return float(np.median(values))
 
 
 def _median(entry: dict[str, float] | None) -> float:
@@ -548,19 +556,72 @@ def _bench_render(session: Session, cfg: BenchConfig) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------- rerun
+TELEMETRY_MODES = {
+    "record": ("off", True),
+    "serve": ("serve", False),
+    "serve_record": ("serve", True),
+}
+"""Telemetry outputs measured: mode -> (live mode, recording). ``serve`` is the demo's
+default; the Record toggle adds the file."""
+
+
 def _bench_telemetry(session: Session, cfg: BenchConfig) -> dict[str, Any]:
+    """Telemetry CPU next to the control loop for each of :data:`TELEMETRY_MODES`.
+
+    Each mode runs ``cfg.telemetry_repeats`` times, the order of the modes alternating
+    between repetitions (the load of a shared machine drifts); medians per mode. The keys of
+    the record-only mode stay at the top level (``ms_per_sim_s``, ``ratio_to_control``, ...).
+    """
     try:
-        from app.telemetry import measure_overhead
+        from app.telemetry import TelemetryParams, measure_overhead
     except ImportError as error:
         return {"error": f"app.telemetry.measure_overhead not available: {error}"}
-    cost = measure_overhead(cfg.telemetry_sim_s, session=session)
-    return {
-        "ms_per_sim_s": cost.telemetry_ms_per_sim_s,
-        "control_ms_per_sim_s": cost.control_ms_per_sim_s,
-        "ratio_to_control": cost.ratio,
-        "file_bytes_per_sim_s": cost.file_bytes / cost.sim_s,
-        "sim_s": cost.sim_s,
-    }
+    runs: dict[str, list[Any]] = {mode: [] for mode in TELEMETRY_MODES}
+    errors: dict[str, str] = {}
+    names = list(TELEMETRY_MODES)
+    for k in range(max(1, cfg.telemetry_repeats)):
+        for mode in names if k % 2 == 0 else names[::-1]:
+            if mode in errors:
+                continue
+            live, record = TELEMETRY_MODES[mode]
+            try:
+                cost = measure_overhead(
+                    cfg.telemetry_sim_s,
+                    session=session,
+                    params=TelemetryParams(live=live),  # type: ignore[arg-type]
+                    record=record,
+                )
+            except Exception as error:  # e.g. no rerun CLI for serve: the other modes go on
+                errors[mode] = f"{type(error).__name__}: {error}"
+                continue
+            runs[mode].append(cost)
+    modes: dict[str, Any] = {}
+    for mode, costs in runs.items():
+        if mode in errors:
+            modes[mode] = {"error": errors[mode]}
+            continue
+        modes[mode] = {
+            "ms_per_sim_s": _median_of([c.telemetry_ms_per_sim_s for c in costs]),
+            "control_ms_per_sim_s": _median_of([c.control_ms_per_sim_s for c in costs]),
+            "ratio_to_control": _median_of([c.ratio for c in costs]),
+            "ratios": [c.ratio for c in costs],
+            "file_bytes_per_sim_s": _median_of([c.file_bytes / c.sim_s for c in costs]),
+            "startup_ms": _median_of([1e3 * c.startup_cpu_s for c in costs]),
+            "close_ms": _median_of([1e3 * c.close_cpu_s for c in costs]),
+            "sim_s": costs[0].sim_s,
+            "n": len(costs),
+        }
+    params = TelemetryParams()
+    out: dict[str, Any] = dict(modes["record"]) if "error" not in modes["record"] else {}
+    out.update(
+        modes=modes,
+        scalar_rate_hz=params.scalar_rate_hz,
+        pose_rate_hz=params.pose_rate_hz,
+        live_period_s=params.live_period_s,
+        live_3d_period_s=params.live_3d_period_s,
+        file_period_s=params.file_period_s,
+    )
+    return out
 
 
 # ---------------------------------------------------------------------------- interactive
@@ -686,6 +747,9 @@ def _ratios_and_targets(report: dict[str, Any]) -> None:
     if "object_rebuild" in sw:
         add("switch.object_rebuild_median_ms", sw["object_rebuild"]["median_us"] / 1e3,
             TARGETS["object_switch_ms"], True)  # fmt: skip
+    for mode, entry in report.get("telemetry", {}).get("modes", {}).items():
+        if "ratio_to_control" in entry:
+            add(f"telemetry.{mode}", entry["ratio_to_control"], TARGETS["telemetry_ratio"], True)
     report["targets"] = targets
 
 
@@ -716,8 +780,14 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
       (a rope of another segment count: the model is rebuilt).
     * ``render.clients_<0|1|3>``: stats of ``DemoUI.render_once`` plus ``cpu_per_frame_us``
       (process CPU of all threads per frame, the session's steps subtracted).
-    * ``telemetry``: ``ms_per_sim_s`` (CPU per simulated second recording to a file),
-      ``control_ms_per_sim_s``, ``ratio_to_control``, ``file_bytes_per_sim_s``, ``sim_s``.
+    * ``telemetry``: ``modes.<record|serve|serve_record>`` (recording alone, the served web
+      viewer alone, both), each with medians over ``telemetry_repeats`` runs:
+      ``ms_per_sim_s`` (steady-state telemetry CPU per simulated second, rerun's threads
+      included), ``control_ms_per_sim_s``, ``ratio_to_control`` (``ratios``: every run),
+      ``file_bytes_per_sim_s``, ``startup_ms`` and ``close_ms`` (one-off CPU of opening and of
+      closing the outputs, all threads), ``sim_s``, ``n``; the record-only entry's keys also
+      at the top level (as before); the rates and periods used (``scalar_rate_hz``,
+      ``pose_rate_hz``, ``live_period_s``, ``live_3d_period_s``, ``file_period_s``).
     * ``interactive`` (full run only): ``rtf``, ``render_hz``, ``cpu_cores``,
       ``deadline_misses``, ``wall_s``.
     * ``ratios``: ``full_over_physics_qp``, ``full_over_peer``, ``full_over_peer_plain``,
@@ -903,12 +973,16 @@ def format_report(report: dict[str, Any]) -> str:
             )
         )
     tel = report.get("telemetry", {})
-    if "ms_per_sim_s" in tel:
-        lines.append(
-            f"rerun telemetry: {tel['ms_per_sim_s']:.1f} ms CPU per simulated s "
-            f"({100 * tel['ratio_to_control']:.1f} % of the control loop), "
-            f"{tel['file_bytes_per_sim_s'] / 1e3:.0f} kB/s of recording"
-        )
+    for mode, entry in tel.get("modes", {}).items():
+        if "ms_per_sim_s" in entry:
+            lines.append(
+                f"rerun telemetry ({mode}): {entry['ms_per_sim_s']:.1f} ms CPU per simulated s "
+                f"({100 * entry['ratio_to_control']:.1f} % of the control loop, median of "
+                f"{entry['n']}), {entry['file_bytes_per_sim_s'] / 1e3:.0f} kB/s of recording; "
+                f"once: start-up {entry['startup_ms']:.0f} ms, close {entry['close_ms']:.0f} ms"
+            )
+        else:
+            lines.append(f"rerun telemetry ({mode}): {entry.get('error', '?')}")
     inter = report.get("interactive", {})
     if "rtf" in inter:
         lines.append(

@@ -8,15 +8,20 @@
 * headless, from the stepping loop (:meth:`Telemetry.on_step`, for trials, tests and
   :func:`measure_overhead`), on simulated time:
 
-a 3D frame every ``1 / pose_rate_hz``, the live viewer fed every ``live_period_s`` (0.3 s;
-its 3D frames in batches every ``live_3d_period_s``, 0.6 s) and a recording written every
-``file_period_s`` (1 s). Each send turns the rows and frames
-waiting for that output into Arrow columns, one rerun chunk per entity (the SDK's
-``send_arrow_chunk``). Rerun's cost is per chunk (~0.1-0.2 ms of CPU here, and ~1.5 kB of
+a 3D frame every ``1 / pose_rate_hz``; the live viewer gets the always visible plots
+(alpha, ``F_H``, the velocities) every ``live_period_s`` (0.25 s: the live latency) and the 3D
+frames with the other plots every ``live_3d_period_s`` (2 s); a recording is written every
+``file_period_s`` (2 s). Each send turns the rows and frames waiting for that output into
+Arrow columns, one rerun chunk per entity (the SDK's ``send_arrow_chunk``). Rows and frames are
+taken once and shared by the outputs (derived columns and forward kinematics computed once).
+Rerun's cost is per chunk (~0.1 ms of CPU here with its encoder/writer threads, and ~1.7 kB of
 schema in a file), hardly per value: this is ~40x cheaper than one ``log`` call per scalar and
 ~3x cheaper than one ``send_columns`` call per entity (measured here), vectors are one
 multi-series entity each, the 3D scene is a handful of entities with instance poses, and a
-recording written once a second stays small.
+recording written every 2 s stays small. One stream with both sinks (``set_sinks``) was
+measured too: a second sink costs nearly what a second stream does (each sink encodes every
+chunk) and the file would get the live cadence's many small chunks, so each output keeps its
+own stream and cadence.
 
 Outputs (any combination, switchable at runtime):
 
@@ -69,6 +74,7 @@ import rerun.archetypes as rra
 import rerun_bindings as bindings
 from rerun._send_columns import TimeColumn
 from rerun.recording_stream import RecordingStream
+from rerun_bindings import ChunkBatcherConfig
 
 from app import blueprint as bp
 from app import commands as cmd
@@ -102,6 +108,7 @@ _VEL_SCALE_M_MS = 1.0
 _ALPHA_RIGID_RGB = (40, 110, 230)  # the viser UI's object colours at alpha 0 / 1
 _ALPHA_DEFORMABLE_RGB = (245, 140, 20)
 _URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
+_BATCHER_TICK_S = 1.0
 
 
 class TelemetryError(RuntimeError):
@@ -124,14 +131,19 @@ class TelemetryParams:
             size grows with this rate (measured: 100 Hz ~7.5 MB per simulated minute with the 3D
             scene, 500 Hz ~18 MB).
         pose_rate_hz: Rate of the 3D frames (links, object, hand, arrows) [Hz], in (0, 120].
-        live_period_s: Time between two sends to the live viewer [s] (wall time in the
-            thread, simulated time headless), in [0.02, 2]: the live latency. Each send costs
-            one rerun chunk per entity (~0.1 ms each, the dominating cost), so shorter costs more.
-        live_3d_period_s: Time between two sends of the 3D frames to the live viewer [s], in
-            [live_period_s, 5]: all frames are sent (``pose_rate_hz``), in batches; the 3D
-            costs the most per send, and the viser UI is the smooth live 3D view.
+        live_period_s: Time between two sends of the always visible plots (alpha, ``F_H``,
+            ``v_h``, ``v_adm``, ``v_d``) to the live viewer [s] (wall time in the thread,
+            simulated time headless), in [0.02, 2]: their live latency. Each send costs one
+            rerun chunk per entity (~0.1 ms of CPU each with rerun's threads, the dominating
+            cost), so shorter costs more.
+        live_3d_period_s: Time between two sends of the 3D frames and of the other plots
+            (the blueprint's tabs: ``x_d``/EE, base, joint velocities, status, RTF, arm force)
+            to the live viewer [s], in [live_period_s, 5]: every row and frame is sent, in
+            batches; the 3D costs the most per send, and the viser UI is the smooth live 3D
+            view.
         file_period_s: Time between two writes to a recording [s], in [0.05, 10]: bigger,
-            fewer chunks keep the file small; a process killed without its signal handler
+            fewer chunks keep the file small and cheap (~0.1 ms of CPU and ~1.7 kB per chunk,
+            one chunk per entity and write); a process killed without its signal handler
             (SIGKILL) loses at most this much.
         application_id: Rerun application id (the viewer keeps one blueprint per id).
         min_free_mb: A recording stops (file kept) when its disk has less free space [MB].
@@ -145,9 +157,9 @@ class TelemetryParams:
     recordings_dir: str = "recordings"
     scalar_rate_hz: float = 100.0
     pose_rate_hz: float = 30.0
-    live_period_s: float = 0.3
-    live_3d_period_s: float = 0.6
-    file_period_s: float = 1.0
+    live_period_s: float = 0.25
+    live_3d_period_s: float = 2.0
+    file_period_s: float = 2.0
     application_id: str = "cocarry"
     min_free_mb: float = 64.0
     serve_memory_limit: str = "512MiB"
@@ -190,6 +202,8 @@ class TelemetryStats:
     """Scalar rows taken from the step log (after decimation)."""
     frames: int = 0
     """3D frames taken."""
+    poses: int = 0
+    """Frames whose forward kinematics ran (once per frame, however many outputs send it)."""
     chunks: int = 0
     """Rerun chunks sent (all outputs)."""
     events: int = 0
@@ -199,20 +213,59 @@ class TelemetryStats:
     encoders/writers inside rerun run in their own threads (see :func:`measure_overhead`)."""
 
 
+@dataclasses.dataclass(frozen=True)
+class _ScalarEntity:
+    """One scalar entity (multi-series) and where its series come from."""
+
+    entity: str
+    cols: list[int]
+    """Columns of the extended step-log row (see :func:`_extend`), one per series."""
+    names: list[str]
+    colours: list[int] | None
+    """RGBA as u32, one per series; None: the viewer's."""
+    fast: bool
+    """Sent to the live viewer every ``live_period_s`` (the always visible plots of the
+    default blueprint: alpha, ``F_H``, the velocities); the others go with the 3D frames."""
+
+
+@dataclasses.dataclass
+class _Frame:
+    """One 3D frame: a snapshot and, once computed (at the first send that needs it, shared by
+    every output), the world poses of the drawn geoms."""
+
+    snap: Snapshot
+    values: np.ndarray
+    """The frame's vectors and scalars (see :func:`_frame_values`), Shape (_N_FRAME_VALUES,)."""
+    pos: np.ndarray | None = None
+    """Geom positions (capsules: their start) [m], float32, Shape (n_geoms, 3)."""
+    quat: np.ndarray | None = None
+    """Geom orientations, xyzw, float32, Shape (n_geoms, 4)."""
+
+
 @dataclasses.dataclass
 class _Output:
-    """One rerun output (live or file) and what is waiting to be sent to it."""
+    """One rerun output (live or file) and what is waiting to be sent to it.
+
+    The scalar entities of ``fast`` go out every ``period_s``; the other scalars (``slow``)
+    and the 3D frames every ``frames_period_s``. Row blocks and frames are shared objects:
+    every output queues the same arrays (computed once), never copies.
+    """
 
     name: str
     rec: RecordingStream
     period_s: float
     frames_period_s: float
     """The 3D frames go out less often than the scalars (all of them, in bigger batches)."""
+    fast: list[_ScalarEntity]
+    slow: list[_ScalarEntity]
     due_s: float = -math.inf
     frames_due_s: float = -math.inf
     rows: list[np.ndarray] = dataclasses.field(default_factory=list)
-    frames: list[Snapshot] = dataclasses.field(default_factory=list)
-    """Snapshots of the 3D frames to send (forward kinematics runs at send time)."""
+    """Extended step-log rows for ``fast``, Shape (n, _N_EXT) each."""
+    slow_rows: list[np.ndarray] = dataclasses.field(default_factory=list)
+    """The same row blocks, for ``slow`` (empty when ``slow`` is)."""
+    frames: list[_Frame] = dataclasses.field(default_factory=list)
+    """The 3D frames to send (forward kinematics runs at send time)."""
     events: list[tuple[int, str, str]] = dataclasses.field(default_factory=list)
 
 
@@ -265,13 +318,17 @@ def _rgba_u32(rgb: Sequence[float] | np.ndarray, alpha: float = 1.0) -> int:
     return (r << 24) | (g << 16) | (b << 8) | a
 
 
-def _alpha_rgba(alpha: float) -> int:
-    a = float(alpha) if math.isfinite(alpha) else 0.0
-    a = min(1.0, max(0.0, a))
-    rgb = [
-        c0 + a * (c1 - c0) for c0, c1 in zip(_ALPHA_RIGID_RGB, _ALPHA_DEFORMABLE_RGB, strict=True)
-    ]
-    return _rgba_u32(rgb)
+_ALPHA_RGB0 = np.array(_ALPHA_RIGID_RGB, dtype=float)
+_ALPHA_RGB1 = np.array(_ALPHA_DEFORMABLE_RGB, dtype=float)
+
+
+def _alpha_rgba_u32(alphas: np.ndarray) -> np.ndarray:
+    """:func:`_alpha_rgba` of many alphas at once, Shape (n,) uint32."""
+    a = np.nan_to_num(np.asarray(alphas, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+    a = np.clip(a, 0.0, 1.0)[:, None]
+    rgb = np.clip(np.round(_ALPHA_RGB0 + a * (_ALPHA_RGB1 - _ALPHA_RGB0)), 0, 255)
+    rgb = rgb.astype(np.uint32)
+    return (rgb[:, 0] << 24) | (rgb[:, 1] << 16) | (rgb[:, 2] << 8) | np.uint32(255)
 
 
 def _right_mul_matrices(b: np.ndarray) -> np.ndarray:
@@ -373,9 +430,10 @@ class _Columns:
     ) -> None:
         """Scalar components (float32 lengths/radii, uint32 colours): one or ``per_row``."""
         _, list_type = _descriptor(component)
-        self._add(
-            entity, component, pa.array(np.asarray(values), type=list_type.value_type), per_row
-        )
+        value_type = list_type.value_type
+        # Cast in numpy first: pyarrow's own cast (e.g. float64 -> float32) is ~10x slower.
+        flat = np.asarray(values, dtype=value_type.to_pandas_dtype())
+        self._add(entity, component, pa.array(flat, type=value_type), per_row)
 
     def send(self, rec: RecordingStream) -> int:
         """Send one chunk per entity to ``rec``; returns the number of chunks."""
@@ -411,8 +469,11 @@ def _shade(rgb: tuple[int, int, int], f: float) -> tuple[int, int, int]:
     return (r, g, b)
 
 
-def _scalar_layout() -> list[tuple[str, list[int], list[str], list[int] | None]]:
-    """(entity, columns of the extended row, series names, colours) of every scalar entity."""
+_FAST_ENTITIES = (bp.ALPHA, bp.F_H, *(bp.velocity_entity(v) for v in bp.VELOCITIES))
+
+
+def _scalar_layout() -> list[_ScalarEntity]:
+    """Every scalar entity: columns of the extended row, series names, colours, live tier."""
     xyz = ["x", "y", "z"]
     rgb3 = [_RED, _GREEN, _BLUE]
     out: list[tuple[str, list[int], list[str], list[int] | None]] = [
@@ -452,7 +513,20 @@ def _scalar_layout() -> list[tuple[str, list[int], list[str], list[int] | None]]
         ),
         (bp.F_ARM, [_C[f"human_f_{a}"] for a in xyz], [f"f_arm {a}" for a in xyz], rgb3),
     ]
-    return out
+    return [_ScalarEntity(e, c, n, rgb, e in _FAST_ENTITIES) for e, c, n, rgb in out]
+
+
+_N_EXT = _N_CH + 2
+"""Columns of an extended step-log row: the channels, then ``|F_H|`` and the base speed."""
+
+
+def _extend(rows: np.ndarray) -> np.ndarray:
+    """Step-log rows with the derived columns appended, Shape (n, _N_EXT)."""
+    ext = np.empty((len(rows), _N_EXT))
+    ext[:, :_N_CH] = rows
+    ext[:, _F_NORM] = np.linalg.norm(rows[:, _C["f_x"] : _C["f_z"] + 1], axis=1)
+    ext[:, _BASE_SPEED] = np.hypot(rows[:, _C["qdot_0"]], rows[:, _C["qdot_1"]])
+    return ext
 
 
 # -------------------------------------------------------------------------- kinematics
@@ -525,6 +599,7 @@ class _Kinematics:
         self.obj_geoms = np.array(obj_geoms, dtype=int)
         self.obj_half = m.geom_size[self.obj_geoms, 1].copy()
         self.obj_radius = m.geom_size[self.obj_geoms, 0].astype(np.float32)
+        self.obj_length = (2.0 * self.obj_half).astype(np.float32)
         self._all = np.concatenate([self.obj_geoms, *[g.geoms for g in self.groups]]).astype(int)
         self._all_body = m.geom_bodyid[self._all].copy()
         self._geom_rmul = _right_mul_matrices(m.geom_quat[self._all])
@@ -560,26 +635,51 @@ class _Kinematics:
             )
         return _ShapeGroup(entity, kind, geoms, half_len, static)
 
-    def frame_columns(self, snaps: Sequence[Snapshot], cols: _Columns) -> None:
-        """Forward kinematics of every snapshot, all 3D entities as columns (K = len(snaps))."""
+    def poses(self, frames: Sequence[_Frame]) -> int:
+        """Forward kinematics of the frames without poses yet (sets ``pos``/``quat``).
+
+        Returns:
+            The number of frames computed.
+        """
+        todo = [f for f in frames if f.pos is None]
+        if not todo:
+            return 0
         d, m = self.data, self.model
-        K, ids = len(snaps), self._all
-        n_all, n_obj = len(ids), len(self.obj_geoms)
-        body_quat = np.empty((K, n_all, 4))
-        pos = np.empty((K, n_all, 3))
-        z_axes = np.empty((K, n_all, 3))
-        for k, snap in enumerate(snaps):
+        K = len(todo)
+        # Whole contiguous arrays per frame (cheap copies); the geoms are picked once after.
+        xquat = np.empty((K, m.nbody, 4))
+        xpos = np.empty((K, m.ngeom, 3))
+        xmat = np.empty((K, m.ngeom, 9))
+        for k, frame in enumerate(todo):
+            snap = frame.snap
             d.qpos[:] = snap.qpos
             if m.nmocap:
                 d.mocap_pos[:] = np.asarray(snap.mocap_pos, dtype=float).reshape(m.nmocap, 3)
             mujoco.mj_kinematics(m, d)
-            body_quat[k] = d.xquat[self._all_body]
-            pos[k] = d.geom_xpos[ids]
-            z_axes[k] = d.geom_xmat[ids][:, [2, 5, 8]]
+            xquat[k] = d.xquat
+            xpos[k] = d.geom_xpos
+            xmat[k] = d.geom_xmat
+        ids = self._all
         # World quaternion of each geom (body (x) geom) as xyzw; capsules start at one end.
+        body_quat = xquat[:, self._all_body]
         quat = np.einsum("nij,knj->kni", self._geom_rmul, body_quat)[..., [1, 2, 3, 0]]
-        pos -= z_axes * self._half_all[None, :, None]
+        pos = xpos[:, ids] - xmat[:, ids][..., [2, 5, 8]] * self._half_all[None, :, None]
         quat32, pos32 = quat.astype(np.float32), pos.astype(np.float32)
+        for k, frame in enumerate(todo):
+            frame.pos, frame.quat = pos32[k], quat32[k]
+        return K
+
+    def frame_columns(self, frames: Sequence[_Frame], cols: _Columns) -> int:
+        """All 3D entities of the frames as columns (K = len(frames)); poses computed once.
+
+        Returns:
+            The number of frames whose poses were computed now (see :meth:`poses`).
+        """
+        computed = self.poses(frames)
+        K, n_obj = len(frames), len(self.obj_geoms)
+        v = np.array([f.values for f in frames])  # (K, _N_FRAME_VALUES)
+        pos32 = np.stack([f.pos for f in frames if f.pos is not None])
+        quat32 = np.stack([f.quat for f in frames if f.quat is not None])
         k0 = n_obj
         for group in self.groups:
             n = len(group.geoms)
@@ -591,25 +691,40 @@ class _Kinematics:
             obj = bp.OBJECT
             cols.vectors(obj, "Capsules3D:translations", pos32[:, :n_obj].reshape(-1, 3), n_obj)
             cols.vectors(obj, "Capsules3D:quaternions", quat32[:, :n_obj].reshape(-1, 4), n_obj)
-            cols.flat(obj, "Capsules3D:lengths", np.tile(2.0 * self.obj_half, K), n_obj)
+            cols.flat(obj, "Capsules3D:lengths", np.tile(self.obj_length, K), n_obj)
             cols.flat(obj, "Capsules3D:radii", np.tile(self.obj_radius, K), n_obj)
-            rgba = np.array([_alpha_rgba(s.alpha) for s in snaps], dtype=np.uint32)
-            cols.flat(obj, "Capsules3D:colors", rgba)
-        ee = np.array([s.p_world_ee for s in snaps], dtype=float)
-        vecs = np.array([(s.f_h, s.v_h, s.v_adm, s.v_d) for s in snaps], dtype=float)
-        vecs = _arrows(vecs.reshape(-1, 3), np.tile(_ARROW_SCALES, K)).reshape(K, 4, 3)
+            cols.flat(obj, "Capsules3D:colors", _alpha_rgba_u32(v[:, 21]))
+        ee, hand = v[:, 0:3], v[:, 15:18]
+        vecs = _arrows(v[:, 3:15].reshape(-1, 3), np.tile(_ARROW_SCALES, K)).reshape(K, 4, 3)
         cols.vectors(bp.F_H_ARROW, "Arrows3D:origins", ee)
         cols.vectors(bp.F_H_ARROW, "Arrows3D:vectors", vecs[:, 0])
-        hand = np.array([s.p_world_hand for s in snaps], dtype=float)
         origins = np.stack([hand, ee, ee], axis=1).reshape(-1, 3)
         cols.vectors(bp.VELOCITY_ARROWS, "Arrows3D:origins", origins, 3)
         cols.vectors(bp.VELOCITY_ARROWS, "Arrows3D:vectors", vecs[:, 1:].reshape(-1, 3), 3)
-        x_d = np.array([s.p_world_d for s in snaps], dtype=float)
-        cols.vectors(bp.X_D_POINT, "Points3D:positions", x_d)
-        cols.scalars(bp.RTF, np.array([s.rtf for s in snaps], dtype=float))
+        cols.vectors(bp.X_D_POINT, "Points3D:positions", v[:, 18:21])
+        cols.scalars(bp.RTF, v[:, 22])
+        return computed
 
 
 _ARROW_SCALES = np.array([_FORCE_SCALE_M_N, _VEL_SCALE_M_MS, _VEL_SCALE_M_MS, _VEL_SCALE_M_MS])
+_N_FRAME_VALUES = 23
+
+
+def _frame_values(snap: Snapshot) -> np.ndarray:
+    """What a 3D frame draws besides the geoms, Shape (23,): end-effector [m] (0:3), ``F_H``
+    [N] (3:6), ``v_h``, ``v_adm``, ``v_d`` [m/s] (6:15), hand [m] (15:18), ``x_d`` [m]
+    (18:21), alpha (21), RTF (22)."""
+    out = np.empty(_N_FRAME_VALUES)
+    out[0:3] = snap.p_world_ee
+    out[3:6] = snap.f_h
+    out[6:9] = snap.v_h
+    out[9:12] = snap.v_adm
+    out[12:15] = snap.v_d
+    out[15:18] = snap.p_world_hand
+    out[18:21] = snap.p_world_d
+    out[21] = snap.alpha
+    out[22] = snap.rtf
+    return out
 
 
 def _default_track() -> np.ndarray | None:
@@ -863,9 +978,9 @@ class Telemetry:
 
     def _send_static(self, rec: RecordingStream) -> None:
         rec.log("/", rra.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        for entity, _, names, colours in self._layout:
-            colors = None if colours is None else np.array(colours, dtype=np.uint32)
-            rec.log(entity, rra.SeriesLines(names=names, colors=colors), static=True)
+        for e in self._layout:
+            colors = None if e.colours is None else np.array(e.colours, dtype=np.uint32)
+            rec.log(e.entity, rra.SeriesLines(names=e.names, colors=colors), static=True)
         rec.log(bp.RTF, rra.SeriesLines(names=["RTF"]), static=True)
         if self._kinematics(self._snap) is not None:
             self._send_shapes(rec)
@@ -903,7 +1018,14 @@ class Telemetry:
             )
 
     def _new_stream(self) -> RecordingStream:
-        return RecordingStream(self.params.application_id, recording_id=uuid.uuid4())
+        # Telemetry sends ready-made chunks, which rerun passes on at once; its batcher only
+        # holds the few ``log`` calls (static shapes, names). The gRPC default (LOW_LATENCY,
+        # a tick every 8 ms) cost ~2.5 ms of CPU per wall second while idle; a 1 s tick ~0.3.
+        return RecordingStream(
+            self.params.application_id,
+            recording_id=uuid.uuid4(),
+            batcher_config=ChunkBatcherConfig(flush_tick=_BATCHER_TICK_S),
+        )
 
     # ------------------------------------------------------------------ live
     def set_live(self, mode: str, url: str | None = None) -> str | None:
@@ -941,14 +1063,23 @@ class Telemetry:
                 if isinstance(error, TelemetryError):
                     raise
                 raise TelemetryError(f"cannot start live rerun output {mode!r}: {error}") from error
-            p = self.params
-            self._live = _Output(
-                "live", rec, p.live_period_s, max(p.live_period_s, p.live_3d_period_s)
-            )
+            self._live = self._live_output(rec)
             self._live_mode = mode  # type: ignore[assignment]
             where = f" ({self.viewer_url})" if self._served is not None else ""
             self._event_locked(f"live output: {mode}{where}")
             return self.viewer_url
+
+    def _live_output(self, rec: RecordingStream) -> _Output:
+        """The live output's queues and cadences around an open stream (static data sent)."""
+        p = self.params
+        return _Output(
+            "live",
+            rec,
+            p.live_period_s,
+            max(p.live_period_s, p.live_3d_period_s),
+            fast=[e for e in self._layout if e.fast],
+            slow=[e for e in self._layout if not e.fast],
+        )
 
     @staticmethod
     def _close_stream(rec: RecordingStream, timeout_s: float = 2.0) -> None:
@@ -1026,7 +1157,8 @@ class Telemetry:
                 raise TelemetryError(
                     f"cannot write the recording {str(target)!r}: {error}"
                 ) from error
-            self._file = _Output("file", rec, self.params.file_period_s, self.params.file_period_s)
+            period = self.params.file_period_s
+            self._file = _Output("file", rec, period, period, fast=self._layout, slow=[])
             self._file_path = target
             self._next_space_check = time.monotonic() + 2.0
             self._event_locked(
@@ -1141,8 +1273,9 @@ class Telemetry:
                 and outputs
                 and self._kinematics(snap) is not None
             ):
-                for out in self._outputs():
-                    out.frames.append(snap)
+                frame = _Frame(snap, _frame_values(snap))
+                for out in outputs:
+                    out.frames.append(frame)
                 self._last_frame_step = snap.step
                 self.stats.frames += 1
         self.stats.cpu_s += time.thread_time() - t0
@@ -1157,8 +1290,11 @@ class Telemetry:
         if self._scalar_every > 1:
             rows = rows[steps % self._scalar_every == 0]
         if len(rows):
+            ext = _extend(rows)  # once, shared by every output
             for out in outputs:
-                out.rows.append(rows)
+                out.rows.append(ext)
+                if out.slow:
+                    out.slow_rows.append(ext)
             self.stats.rows += len(rows)
 
     def send(self, now_s: float | None = None) -> int:
@@ -1199,18 +1335,28 @@ class Telemetry:
         """Send everything pending to every output now (does not close anything)."""
         self.send(None)
 
+    def wait_sent(self, timeout_s: float = 5.0) -> None:
+        """:meth:`flush`, then block until rerun handed it all to the sinks (file, gRPC)."""
+        self.flush()
+        with self._lock:
+            for out in self._outputs():
+                self._guarded(out, lambda rec: rec.flush(timeout_sec=timeout_s))
+
     def _flush_output(self, out: _Output, now_s: float | None = None) -> None:
         """Send what waits for ``out`` (the 3D frames only when they are due at ``now_s``)."""
         batches: list[_Columns] = []
         if out.rows:
-            rows = np.concatenate(out.rows) if len(out.rows) > 1 else out.rows[0]
-            out.rows = []
-            batches.append(self._scalar_columns(rows))
-        if out.frames and (now_s is None or _due(now_s, out.frames_due_s, out.frames_period_s)):
+            blocks, out.rows = out.rows, []
+            batches.append(self._scalar_columns(blocks, out.fast))
+        slow_due = now_s is None or _due(now_s, out.frames_due_s, out.frames_period_s)
+        if slow_due and (out.frames or out.slow_rows):
             if now_s is not None:
                 out.frames_due_s = now_s + out.frames_period_s
+            if out.slow_rows:
+                blocks, out.slow_rows = out.slow_rows, []
+                batches.append(self._scalar_columns(blocks, out.slow))
             frames, out.frames = out.frames, []
-            if self._kin is not None:
+            if frames and self._kin is not None:
                 batches.append(self._frame_columns(frames, self._kin))
         for cols in batches:
             self.stats.chunks += self._guarded(out, cols.send) or 0
@@ -1247,19 +1393,18 @@ class Telemetry:
                 self._error(f"live output {mode} failed and was turned off: {error}")
             return None
 
-    def _scalar_columns(self, rows: np.ndarray) -> _Columns:
-        ext = np.empty((len(rows), _N_CH + 2))
-        ext[:, :_N_CH] = rows
-        ext[:, _F_NORM] = np.linalg.norm(rows[:, _C["f_x"] : _C["f_z"] + 1], axis=1)
-        ext[:, _BASE_SPEED] = np.hypot(rows[:, _C["qdot_0"]], rows[:, _C["qdot_1"]])
-        cols = _Columns(rows[:, _C["step"]].astype(np.int64), self._dt_ns)
-        for entity, idx, _, _ in self._layout:
-            cols.scalars(entity, ext[:, idx[0]] if len(idx) == 1 else ext[:, idx])
+    def _scalar_columns(self, blocks: list[np.ndarray], layout: list[_ScalarEntity]) -> _Columns:
+        """Columns of ``layout``'s entities over the extended rows ``blocks`` (in order)."""
+        ext = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
+        cols = _Columns(ext[:, _C["step"]].astype(np.int64), self._dt_ns)
+        for e in layout:
+            cols.scalars(e.entity, ext[:, e.cols[0]] if len(e.cols) == 1 else ext[:, e.cols])
         return cols
 
-    def _frame_columns(self, frames: list[Snapshot], kin: _Kinematics) -> _Columns:
-        cols = _Columns(np.array([f.step for f in frames], dtype=np.int64), self._dt_ns)
-        kin.frame_columns(frames, cols)
+    def _frame_columns(self, frames: list[_Frame], kin: _Kinematics) -> _Columns:
+        steps = np.array([f.snap.step for f in frames], dtype=np.int64)
+        cols = _Columns(steps, self._dt_ns)
+        self.stats.poses += kin.frame_columns(frames, cols)
         return cols
 
     # ------------------------------------------------------------------ drivers
@@ -1380,34 +1525,31 @@ def install_signal_flush(
 
 
 # ------------------------------------------------------------------------ measurement
+_PAPER_TIMING_S = ((2.0, 0.0), (2.0, 1.5), (3.5, 1.5), (3.5, 1.5), (3.5, 1.5), (3.5, 1.5))
+"""(duration, pause after) of each movement of :func:`paper_path_target` [s]."""
+
+
 def paper_path_target(
     p0: np.ndarray, t_s: float, side_m: float = 1.0, depth_m: float = 0.3
 ) -> np.ndarray:
     """Hand target of the paper's path at time ``t_s`` [s] from the start ``p0`` [m], Shape (3,).
 
-    Down-up (0.3 m, 2 s each), then the square pull (+x), right (+y), push, left, 1 m in
-    3.5 s each with 1.5 s pauses; minimum-jerk segments. Ends at ``p0`` after 29 s.
+    The path is :func:`app.experiment.path_waypoints` (its single definition): down-up
+    (``depth_m``, 2 s each), then the square pull (+x), right (+y), push, left (``side_m``,
+    3.5 s each) with 1.5 s pauses; minimum-jerk segments. Ends at ``p0`` after 29 s.
     """
-    p0 = np.asarray(p0, dtype=float)
-    moves = [
-        (np.array([0.0, 0.0, -depth_m]), 2.0, 0.0),
-        (np.array([0.0, 0.0, depth_m]), 2.0, 1.5),
-        (np.array([side_m, 0.0, 0.0]), 3.5, 1.5),
-        (np.array([0.0, side_m, 0.0]), 3.5, 1.5),
-        (np.array([-side_m, 0.0, 0.0]), 3.5, 1.5),
-        (np.array([0.0, -side_m, 0.0]), 3.5, 1.5),
-    ]
-    p, t = p0.copy(), float(t_s)
-    for delta, duration, pause in moves:
+    from app.experiment import PathParams, min_jerk, path_waypoints
+
+    pts = path_waypoints(p0, PathParams(depth_m=depth_m, side_m=side_m))
+    t = float(t_s)
+    for i, (duration, pause) in enumerate(_PAPER_TIMING_S):
         if t < duration:
-            s = t / duration
-            return p + delta * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        p = p + delta
+            return pts[i] + (pts[i + 1] - pts[i]) * min_jerk(t / duration)
         t -= duration
         if t < pause:
-            return p
+            return pts[i + 1].copy()
         t -= pause
-    return p
+    return pts[-1].copy()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1419,11 +1561,18 @@ class TelemetryCost:
     control_cpu_s: float
     """CPU time of the control steps (``Session.step``) [s]."""
     telemetry_cpu_s: float
-    """Telemetry's own calls (capture, build, send, the final flush) plus all the CPU time of
-    the process' other threads (rerun's encoders, file writer, gRPC client) [s]."""
+    """Telemetry's own calls (capture, build, send) plus all the CPU time of the process'
+    other threads (rerun's encoders, file writer, gRPC client) during the run [s]."""
     file_bytes: int
     scalar_rate_hz: float
     pose_rate_hz: float
+    startup_cpu_s: float = 0.0
+    """One-off CPU of opening the outputs (static scene, blueprint; all threads), not in
+    :attr:`telemetry_cpu_s` (the served viewer's own process is never counted) [s]."""
+    close_cpu_s: float = 0.0
+    """One-off CPU of :meth:`Telemetry.close` (the last partial period's rows and frames, the
+    footer; all threads), not in :attr:`telemetry_cpu_s` [s]: the run's first send goes out
+    at once, so the periodic sends of the run are its steady-state share."""
 
     @property
     def telemetry_ms_per_sim_s(self) -> float:
@@ -1446,8 +1595,17 @@ class TelemetryCost:
             f"telemetry {self.telemetry_ms_per_sim_s:.1f} ms per simulated s vs control loop "
             f"{self.control_ms_per_sim_s:.1f} ms (ratio {100 * self.ratio:.1f} %), scalars "
             f"{self.scalar_rate_hz:.0f} Hz, 3D {self.pose_rate_hz:.0f} Hz, file "
-            f"{self.file_bytes / 1e6:.2f} MB for {self.sim_s:.1f} s"
+            f"{self.file_bytes / 1e6:.2f} MB for {self.sim_s:.1f} s; once: start-up "
+            f"{1e3 * self.startup_cpu_s:.0f} ms, close {1e3 * self.close_cpu_s:.0f} ms"
         )
+
+
+def _clock_read_s(n: int = 20_000) -> float:
+    """CPU time of one ``time.thread_time()`` call [s] (the timing loop's own cost)."""
+    t0 = time.thread_time()
+    for _ in range(n):
+        time.thread_time()
+    return (time.thread_time() - t0) / (n + 1)
 
 
 def measure_overhead(
@@ -1460,10 +1618,15 @@ def measure_overhead(
     """Run ``seconds`` of the paper's path headless while recording, and split the CPU time.
 
     ``Session.step`` and :meth:`Telemetry.on_step` are timed with the stepping thread's CPU
-    clock; telemetry's cost is its own calls plus every other thread of the process (rerun's
-    encoders, writer and gRPC client; measured as process CPU minus this thread's). The
-    scripted human's commands count for neither. With ``params.live`` set, the live output
-    runs too (a served viewer is a separate process: not counted). For ``cocarry bench``.
+    clock (the cost of the clock reads themselves subtracted from both); telemetry's cost is
+    its own calls plus every other thread of the process (rerun's encoders, writer and gRPC
+    client; measured as process CPU minus this thread's). The scripted human's commands count
+    for neither. That is the steady-state cost (every output sends at once at the start, then
+    every period). Opening the outputs (static scene and blueprint, handed to the sinks before
+    the run) and the final :meth:`Telemetry.close` (the last partial period, the footer) are
+    one-off costs, reported apart (:attr:`TelemetryCost.startup_cpu_s`,
+    :attr:`TelemetryCost.close_cpu_s`). With ``params.live`` set, the live output runs too (a
+    served viewer is a separate process: not counted). For ``cocarry bench``.
 
     Args:
         seconds: Simulated time [s] (after the session's settling).
@@ -1484,12 +1647,16 @@ def measure_overhead(
         tmp = tempfile.TemporaryDirectory(prefix="cocarry-telemetry-")
         path = Path(tmp.name) / "overhead.rrd"
     try:
+        start0 = time.process_time()
         tel = Telemetry(session, params, track_points=np.zeros((0, 3)))
         if record:
             tel.start_recording(path=path)
+        tel.wait_sent()
+        startup = time.process_time() - start0
         p0 = session.latest().p_world_target
         n = round(seconds / session.control_dt_s)
         control = mine = 0.0
+        clock = _clock_read_s()
         cpu0, main0 = time.process_time(), time.thread_time()
         for k in range(n):
             if k % 10 == 0:  # the scripted human: neither control nor telemetry
@@ -1502,11 +1669,13 @@ def measure_overhead(
             t2 = time.thread_time()
             control += t1 - t0
             mine += t2 - t1
-        t0 = time.thread_time()
-        tel.close()
-        mine += time.thread_time() - t0
         # Rerun's encoder/writer/network threads: everything the process spent off this thread.
-        background = (time.process_time() - cpu0) - (time.thread_time() - main0)
+        cpu1 = time.process_time()
+        background = (cpu1 - cpu0) - (time.thread_time() - main0)
+        # Each timed interval also holds one clock read (~0.5-1 us, ~5 % of telemetry's figure).
+        control, mine = control - n * clock, max(0.0, mine - n * clock)
+        tel.close()
+        closing = time.process_time() - cpu1
         size = Path(path).stat().st_size if record else 0
     finally:
         if tmp is not None:
@@ -1515,9 +1684,11 @@ def measure_overhead(
         sim_s=n * session.control_dt_s,
         control_cpu_s=control,
         telemetry_cpu_s=mine + max(0.0, background),
+        close_cpu_s=closing,
         file_bytes=size,
         scalar_rate_hz=1.0 / (tel._scalar_every * session.control_dt_s),
         pose_rate_hz=1.0 / (tel._pose_every * session.control_dt_s),
+        startup_cpu_s=startup,
     )
 
 

@@ -66,8 +66,15 @@ def test_every_section_is_present_and_well_formed(report: dict) -> None:
     assert set(report["render"]) == {"clients_0", "clients_1", "clients_3"}
     for entry in report["render"].values():
         assert _is_stats(entry, TINY.render_frames) and entry["cpu_per_frame_us"] >= 0.0
-    assert report["telemetry"]["ms_per_sim_s"] >= 0.0
-    assert report["telemetry"]["ratio_to_control"] >= 0.0
+    tel = report["telemetry"]
+    assert tel["ms_per_sim_s"] >= 0.0 and tel["ratio_to_control"] >= 0.0  # record alone
+    assert set(tel["modes"]) == set(bench.TELEMETRY_MODES)
+    for mode, entry in tel["modes"].items():
+        assert "error" not in entry, (mode, entry)
+        assert entry["n"] == TINY.telemetry_repeats == len(entry["ratios"])
+        assert entry["ratio_to_control"] >= 0.0 and entry["startup_ms"] > 0.0
+        assert (entry["file_bytes_per_sim_s"] > 0) == mode.endswith("record")
+    assert tel["modes"]["record"]["ratio_to_control"] == tel["ratio_to_control"]
 
 
 def test_ratios_and_targets_follow_from_the_medians(report: dict) -> None:
@@ -82,6 +89,7 @@ def test_ratios_and_targets_follow_from_the_medians(report: dict) -> None:
     names = {t["name"] for t in report["targets"]}
     assert {f"full_over_physics_qp.{p}" for p in PRESET_NAMES} <= names
     assert {"rtf.rigid", "rtf.partial", "rtf.rope_n40", "switch.object_preset_max_ms"} <= names
+    assert {f"telemetry.{mode}" for mode in bench.TELEMETRY_MODES} <= names
     for t in report["targets"]:
         passed = t["value"] <= t["limit"] if t["kind"] == "max" else t["value"] >= t["limit"]
         assert t["ok"] == passed

@@ -457,7 +457,74 @@ def test_measure_overhead_splits_the_cpu_time() -> None:
     cost = measure_overhead(0.5, _session())
     assert cost.sim_s == pytest.approx(0.5)
     assert cost.control_cpu_s > 0 and cost.telemetry_cpu_s >= 0 and cost.file_bytes > 0
-    assert "ms per simulated s" in cost.summary()
+    assert cost.startup_cpu_s > 0 and cost.close_cpu_s > 0  # one-off costs, reported apart
+    assert "ms per simulated s" in cost.summary() and "start-up" in cost.summary()
+
+
+def _chunk_steps(path: Path, entity: str) -> list[np.ndarray]:
+    """Steps of each chunk of ``entity`` as written (no compaction), in the order of the file."""
+    return [
+        np.array(c.to_record_batch().column(bp.STEP_TIMELINE).to_pylist())
+        for c in RrdReader(str(path)).stream().to_chunks()
+        if c.entity_path == entity and not c.is_static
+    ]
+
+
+def test_live_tiers_and_shared_rows_and_poses(tmp_path: Path) -> None:
+    """The live output sends the always visible plots every ``live_period_s`` and the other
+    plots with the 3D every ``live_3d_period_s``; both outputs get every row and frame once,
+    with forward kinematics run once per frame. (The live stream writes to a file here, so
+    that its chunks can be read back; the cadence is the live output's own.)"""
+    session = _session()
+    params = TelemetryParams(live_period_s=0.2, live_3d_period_s=1.0, file_period_s=2.0)
+    tel = Telemetry(session, params, track_points=TRACK)
+    live_path = tmp_path / "live.rrd"
+    rec = tel._new_stream()
+    rec.save(live_path)
+    tel._send_static(rec)
+    tel._live = tel._live_output(rec)
+    tel._live_mode = "connect"
+    file_path = tel.start_recording(path=tmp_path / "file.rrd")
+    _drive(session, tel, 2.6)
+    tel.close()
+    live, file = _read(live_path), _read(file_path)
+    frame_s = 1.0 / params.pose_rate_hz  # sends happen on the 3D frames' clock
+    per_s = params.scalar_rate_hz
+    fast = _chunk_steps(live_path, bp.ALPHA)
+    slow = _chunk_steps(live_path, bp.X_EE)
+    dt = session.control_dt_s
+    # Fast tier: a chunk every 0.2 s (the last one at close may be shorter).
+    assert len(fast) >= 12
+    assert all(len(c) <= (0.2 + frame_s) * per_s + 1 for c in fast)
+    # The other plots and the 3D: a chunk every second.
+    assert 2 <= len(slow) <= 4 and max(len(c) for c in slow) >= 0.9 * per_s
+    obj = _chunk_steps(live_path, bp.OBJECT)
+    assert 2 <= len(obj) <= 4 and max(len(c) for c in obj) >= 0.9 * params.pose_rate_hz
+    # The file: one chunk per entity every 2 s.
+    assert len(_chunk_steps(file_path, bp.ALPHA)) <= 3
+    for entity in (bp.ALPHA, bp.F_H, bp.X_EE, bp.QDOT, bp.RTF):
+        s_live, v_live = _scalars(live, entity)
+        s_file, v_file = _scalars(file, entity)
+        assert len(np.unique(s_live)) == len(s_live) > 0  # no row twice
+        np.testing.assert_array_equal(s_live, s_file)
+        np.testing.assert_array_equal(v_live, v_file)
+    steps = np.concatenate(fast)
+    assert np.all(np.diff(np.sort(steps)) == round(1.0 / (per_s * dt)))  # no row lost
+    key = "Capsules3D:translations"
+    assert _column(live[bp.OBJECT], key) == _column(file[bp.OBJECT], key)
+    assert tel.stats.poses == tel.stats.frames > 60  # one forward kinematics per frame
+
+
+def test_paper_path_target_follows_the_experiment_path() -> None:
+    from app.experiment import path_waypoints
+
+    p0 = np.array([2.0, 0.1, 1.0])
+    corners = path_waypoints(p0)
+    ends = np.cumsum([2.0, 2.0 + 1.5, 3.5 + 1.5, 3.5 + 1.5, 3.5 + 1.5, 3.5 + 1.5])
+    for i, t in enumerate(ends):
+        np.testing.assert_allclose(paper_path_target(p0, t - 1e-9), corners[i + 1], atol=1e-6)
+    np.testing.assert_allclose(paper_path_target(p0, -1.0), p0)
+    np.testing.assert_allclose(paper_path_target(p0, 29.0), p0, atol=1e-12)
 
 
 def test_signal_handler_chains_to_the_previous_one(tmp_path: Path) -> None:

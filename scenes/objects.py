@@ -34,7 +34,7 @@ With the stiffer yaw drive and grip (``scenes/kairos/kairos.xml``, :class:`scene
 GripParams`) EI_lat 300 gave a sideways alpha of 0.40 / 0.41 (right / left, ACI, subjects
 1-4, seed 0) and EI_lat 120 gave 0.62 / 0.62 (the paper ≈ 0.6); lower_lift, pull and push
 did not change (0.74 / 0.04 / 0.07). Its F/T transmission (``tests/test_transmission.py``,
-% of rigid): pull 97, push 40 (buckles), sideways ≈ 50, lift/lower 6-9.
+% of rigid): pull 97, push 40 (buckles), sideways 47, lift/lower 5-9.
 
 Presets (same length 1.1 m, radius 15 mm and N, so switching between them is a parameter
 change at runtime; mass 1.0 kg, the rope 0.25 kg, held with 0.2 m of slack, see

@@ -8,24 +8,26 @@ Directions: pull = +x (away from the robot, along the object), push = -x, left/r
 lift/lower = ±z.
 
 Measured here (dt 2 ms, discrete integrator, N = 16, human 500 N/m / 40 N·s/m, grip
-20 000 N·m/rad, wrist 20 N·m/rad) [N] and % of rigid in the same direction:
+20 000 N·m/rad, wrist 20 N·m/rad, robot wrist servos 16 000 N·m/rad) [N] and % of rigid in
+the same direction:
 
 =========  ===============  ===============  ===============
 direction  rigid            partial          rope
 =========  ===============  ===============  ===============
-pull       49.5 (100 %)     47.9 (97 %)      48.5 (98 %)
-push       49.5 (100 %)     19.9 (40 %)      3.2 (6 %)
-left       40.2 (100 %)     19.1 (47 %)      1.1 (3 %)
-right      40.2 (100 %)     19.1 (47 %)      1.1 (3 %)
-lift       39.4 (100 %)     2.2 (6 %)        0.7 (2 %)
-lower      39.4 (100 %)     3.6 (9 %)        1.4 (4 %)
+pull       49.6 (100 %)     48.0 (97 %)      48.7 (98 %)
+push       49.6 (100 %)     19.9 (40 %)      3.2 (6 %)
+left       41.4 (100 %)     19.3 (47 %)      1.1 (3 %)
+right      41.4 (100 %)     19.3 (47 %)      1.1 (3 %)
+lift       40.8 (100 %)     2.2 (5 %)        0.7 (2 %)
+lower      40.8 (100 %)     3.6 (9 %)        1.4 (3 %)
 =========  ===============  ===============  ===============
 
-Before (grip 1000 N·m/rad, base yaw kv 1500 N·m·s/rad) the rigid rod pivoted in the hand
-and the held base yawed under the sideways load: rigid 23.9 N sideways, 27.6 N lift/lower,
-the rest as above. The stiffer yaw drive alone gave 28.1 N sideways (rigid), the stiffer grip
-the rest. ``partial`` (EI_lat 300 then, 120 now, see :mod:`scenes.objects`) gave 19.2 N
-sideways then, 27.5 N with EI_lat 300 and the stiffer robot, 19.1 N now.
+Before (grip 1000 N·m/rad, base yaw kv 1500 N·m·s/rad, wrist servos 8000 N·m/rad) the
+rigid rod pivoted in the hand and the held base yawed under the sideways load: rigid 23.9 N
+sideways, 27.6 N lift/lower, pull/push 49.5 N. The stiffer yaw drive alone gave 28.1 N
+sideways (rigid), with the stiffer grip 40.2 N sideways and 39.4 N lift/lower, the stiffer
+wrists the rest. ``partial`` (EI_lat 300 then, 120 now, see :mod:`scenes.objects`) gave
+19.2 N sideways then, 27.5 N with EI_lat 300 and the stiffer grip and yaw drive, 19.3 N now.
 
 Run ``.venv/bin/python tests/test_transmission.py`` to print the table and the ``mj_step``
 time per preset.
@@ -117,7 +119,7 @@ def format_table() -> str:
 
 
 def test_rigid_transmits_in_all_directions() -> None:
-    """Rigid: ≈ the full 50 N spring force on pull/push (49.5 N), ≈ 40 N sideways and
+    """Rigid: ≈ the full 50 N spring force on pull/push (49.6 N), ≈ 41 N sideways and
     vertically (the rotational grip compliance lets the rod pivot a little)."""
     t = transmission_table()
     print("\n" + format_table())
@@ -127,14 +129,14 @@ def test_rigid_transmits_in_all_directions() -> None:
 
 
 def test_rope_transmits_only_when_pulled_taut() -> None:
-    """Rope: pull 98 % of rigid (taut), push 6 %, side 3 %, lift/lower 2-4 %."""
+    """Rope: pull 98 % of rigid (taut), push 6 %, side 3 %, lift/lower 2-3 %."""
     assert _ratio("rope", "pull") > 0.6
     for d in ("push", "left", "right", "lift", "lower"):
         assert _ratio("rope", d) < 0.2, d
 
 
 def test_partial_transmits_on_pull_and_little_vertically() -> None:
-    """Partial: pull 97 % of rigid, push 40 % (buckles), lift/lower 6-9 %, side 47 %."""
+    """Partial: pull 97 % of rigid, push 40 % (buckles), lift/lower 5-9 %, side 47 %."""
     t = transmission_table()
     assert _ratio("partial", "pull") >= 0.8
     for d in ("lift", "lower"):

@@ -17,7 +17,11 @@
     (ROS base_link vs base), so shoulder_pan = 0 points the arm forward (+x).
     Link masses from the UR16e description (7.369, 10.45, 4.321, 2.18, 2.033, 0.907 kg).
     Position servos (UR servoj-like): to command a joint velocity qdot_des integrate
-    q_des and send ctrl = q_des + (kv / kp) qdot_des. Gravity of the arm links is
+    q_des and send ctrl = q_des + (kv / kp) qdot_des. Servo stiffness kp: 20 000 N·m/rad
+    (shoulder, elbow), 16 000 N·m/rad (wrists; kv / kp = 0.02 s on every joint). With the
+    wrists at 8000 a load at the far end of a carried 1.1 m rod deflected them by
+    F L / kp, which the ACI read as deformation of a rigid object: rigid alpha in
+    lower_lift 0.19 (12 subjects, seed 0), 0.08 with 16 000. Gravity of the arm links is
     compensated through the actuators (actuatorgravcomp), so zero velocity holds still.
   * An F/T sensor (site ft_site, sensors ft_force / ft_torque) between the flange and a
     0.5 kg hand (SoftHand class). The hand body is not gravity-compensated: the sensor
@@ -57,7 +61,7 @@
       </default>
       <default class="ur_size2">
         <joint axis="0 0 1" range="-6.2832 6.2832" armature="0.5" damping="1" actuatorgravcomp="true"/>
-        <position kp="8000" kv="160" forcerange="-54 54" ctrlrange="-6.2832 6.2832"/>
+        <position kp="16000" kv="320" forcerange="-54 54" ctrlrange="-6.2832 6.2832"/>
       </default>
     </default>
   </default>

@@ -43,7 +43,7 @@
       </default>
       <default class="ur_size2">
         <joint range="-6.2832 6.2832" actuatorgravcomp="true" armature="0.5" damping="1"/>
-        <general ctrlrange="-6.2832 6.2832" forcerange="-54 54" input="pos" biastype="affine" gainprm="8000" biasprm="0 -8000 -160"/>
+        <general ctrlrange="-6.2832 6.2832" forcerange="-54 54" input="pos" biastype="affine" gainprm="16000" biasprm="0 -16000 -320"/>
       </default>
     </default>
   </default>

@@ -128,8 +128,8 @@ class TelemetryParams:
             control step): the control steps whose number is a multiple of
             ``round(1 / (rate * control_dt))`` (500 Hz: all).
             Rerun stores a row id and both time stamps (32 B) per row and entity, so the file
-            size grows with this rate (measured: 100 Hz ~7.5 MB per simulated minute with the 3D
-            scene, 500 Hz ~18 MB).
+            size grows with this rate (measured, 30 s of the partial preset with the 3D scene and
+            2 s writes: 100 Hz ~6.4 MB per simulated minute, 500 Hz ~17 MB).
         pose_rate_hz: Rate of the 3D frames (links, object, hand, arrows) [Hz], in (0, 120].
         live_period_s: Time between two sends of the always visible plots (alpha, ``F_H``,
             ``v_h``, ``v_adm``, ``v_d``) to the live viewer [s] (wall time in the thread,

@@ -111,6 +111,37 @@ _URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 _BATCHER_TICK_S = 1.0
 
 
+class _BlueprintSource:
+    """The default blueprint from one rerun blueprint stream for the telemetry's lifetime.
+
+    rerun 0.41's ``save(default_blueprint=...)``, ``connect_grpc`` and ``spawn`` build a new
+    blueprint stream per call and never return ≈ 0.95 MB of native memory per stream
+    (≈ 1 MB per file rotation in an all-day demo). Re-logging the same blueprint into a
+    fresh memory sink of one stream writes the same chunks into every output. Uses rerun's
+    private ``_log_to_stream``/``_from_native`` (as ``create_in_memory_blueprint`` does):
+    rerun-sdk is pinned, and a test checks every rotated file carries the blueprint.
+    """
+
+    def __init__(self, application_id: str, blueprint: Any) -> None:
+        self._blueprint = blueprint.to_blueprint()
+        self._stream = RecordingStream._from_native(
+            bindings.new_blueprint(
+                application_id=application_id,
+                make_default=False,
+                make_thread_default=False,
+                default_enabled=True,
+            )
+        )
+        self._stream.set_time("blueprint", sequence=0)
+
+    def storage(self) -> Any:
+        """A memory sink holding the whole blueprint, for one output."""
+        storage = self._stream.memory_recording().storage
+        self._blueprint._log_to_stream(self._stream)
+        self._stream.flush()
+        return storage
+
+
 class TelemetryError(RuntimeError):
     """An output could not be started, or failed; the message says why and what to do."""
 
@@ -892,6 +923,7 @@ class Telemetry:
         self._track = _default_track() if track_points is None else np.asarray(track_points)
         self._layout = _scalar_layout()
         self._blueprint = bp.default_blueprint(p.window_s)
+        self._blueprint_source = _BlueprintSource(p.application_id, self._blueprint)
         self._lock = threading.RLock()
         self._seq = session.log.count
         self._kin: _Kinematics | None = None
@@ -1053,9 +1085,11 @@ class Telemetry:
                     rec.spawn(port=self.params.spawn_port, default_blueprint=self._blueprint)
                 elif mode == "serve":
                     self._served = _ServedViewer(self.params.serve_memory_limit)
-                    rec.connect_grpc(self._served.grpc_url, default_blueprint=self._blueprint)
+                    bindings.connect_grpc(
+                        self._served.grpc_url, self._blueprint_source.storage(), rec.to_native()
+                    )
                 else:
-                    rec.connect_grpc(url, default_blueprint=self._blueprint)
+                    bindings.connect_grpc(url, self._blueprint_source.storage(), rec.to_native())
                 self._send_static(rec)
             except Exception as error:
                 self._close_stream(rec)
@@ -1149,7 +1183,11 @@ class Telemetry:
                 ) from error
             rec = self._new_stream()
             try:
-                rec.save(target, default_blueprint=self._blueprint)
+                bindings.save(
+                    path=str(target),
+                    default_blueprint=self._blueprint_source.storage(),
+                    recording=rec.to_native(),
+                )
                 rec.send_recording_name(target.stem)
                 self._send_static(rec)
             except Exception as error:

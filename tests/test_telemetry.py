@@ -543,3 +543,38 @@ def test_signal_handler_chains_to_the_previous_one(tmp_path: Path) -> None:
         signal.signal(signal.SIGINT, previous)
     assert not tel.recording
     assert _events(_read(path))[-1] == "recording stopped"
+
+
+def _blueprint_entities(path: Path) -> list[str]:
+    """Entity paths of the blueprint chunks in an .rrd, as rerun's own ``rrd print`` reads it."""
+    rerun = Path(sys.executable).parent / "rerun"
+    assert rerun.exists(), f"rerun CLI missing at {rerun}"
+    out = subprocess.run(
+        [str(rerun), "rrd", "print", str(path)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    assert "make_default: true" in out.stdout, "no default-blueprint activation in the file"
+    return sorted(
+        line.split(" - ")[1].strip()
+        for line in out.stdout.splitlines()
+        if line.startswith("Chunk(") and "Blueprint:" in line
+    )
+
+
+def test_every_rotated_recording_carries_the_whole_blueprint(tmp_path: Path) -> None:
+    """One telemetry, three files in a row (as the soak and the Record toggle rotate them): the
+    single blueprint stream is re-logged into each, so every file opens with the same layout."""
+    session = _session()
+    tel = Telemetry(session, TelemetryParams(recordings_dir=str(tmp_path)))
+    paths = []
+    try:
+        for k in range(3):
+            paths.append(tel.start_recording())
+            _drive(session, tel, 0.1, t0_s=0.1 * k)
+            assert tel.stop_recording() == paths[-1]
+    finally:
+        tel.close()
+    entities = [_blueprint_entities(p) for p in paths]
+    assert "/viewport" in entities[0] and "/time_panel" in entities[0]
+    assert sum(e.startswith("/view/") for e in entities[0]) >= 5, entities[0]
+    assert entities[1] == entities[0] and entities[2] == entities[0]

@@ -426,9 +426,8 @@ def _bench_switches(session: Session, cfg: BenchConfig) -> dict[str, Any]:
     original = session.world.object_params
     for n_seg in (40, original.n_segments):
         params = _rope(n_seg) if n_seg != original.n_segments else original
-        # SetObject carries a preset name in the UI; the session also takes ObjectParams
-        # (World.set_preset), which is how a topology change is reached here.
-        rebuild_t.append(_step_wall(session, cmd.SetObject(params)))  # type: ignore[arg-type]
+        # A topology change (segment count) is reached by SetObject with an ObjectParams.
+        rebuild_t.append(_step_wall(session, cmd.SetObject(params)))
     return {
         "object_preset": stats(preset_t),
         "object_preset_max_us": float(max(preset_t) * 1e6),
@@ -836,7 +835,7 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
             out[preset], out["cpu"][preset] = _rtf(session, cfg.rtf_sim_s)
         say("real-time factor: rope with 40 segments")
         rope40 = sessions.get("rope") or _session("rope", cfg)
-        rope40.submit(cmd.SetObject(_rope(40)))  # type: ignore[arg-type]  (see _bench_switches)
+        rope40.submit(cmd.SetObject(_rope(40)))
         rope40.step()
         out["rope_n40"], out["cpu"]["rope_n40"] = _rtf(rope40, cfg.rtf_sim_s)
         out["rope_n40_nq"] = int(rope40.model.nq)

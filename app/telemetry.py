@@ -1271,8 +1271,10 @@ class Telemetry:
                 _LOG.exception("telemetry on_error callback failed")
 
     @staticmethod
-    def _state_of(snap: Snapshot) -> tuple[float, bool]:
-        return (round(float(snap.deformability), 3), bool(snap.paused))
+    def _state_of(snap: Snapshot) -> bool:
+        """What telemetry turns into events itself: pause. Parameter changes (deformability
+        included) arrive as the session's coalesced notices."""
+        return bool(snap.paused)
 
     def _scan_snapshot(self, snap: Snapshot) -> None:
         new = snap.notice_count - self._seen_notices
@@ -1288,14 +1290,10 @@ class Telemetry:
                 )  # fmt: skip
                 self._event_locked(text, level, snap.step)
             self._seen_notices = snap.notice_count
-        state = self._state_of(snap)
-        if state != self._last_state:
-            (d0, p0), (d1, p1) = self._last_state, state
-            if d1 != d0 and d1 >= 0:
-                self._event_locked(f"deformability: {d1:.2f}", "INFO", snap.step)
-            if p1 != p0:
-                self._event_locked("paused" if p1 else "resumed", "INFO", snap.step)
-            self._last_state = state
+        paused = self._state_of(snap)
+        if paused != self._last_state:
+            self._event_locked("paused" if paused else "resumed", "INFO", snap.step)
+            self._last_state = paused
 
     # ------------------------------------------------------------------ sampling and sending
     def capture(self, snap: Snapshot | None = None) -> None:

@@ -111,6 +111,27 @@ _URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 _BATCHER_TICK_S = 1.0
 
 
+_DISCONNECT_TIMEOUT_S = 5.0
+
+
+def _disconnect(rec: RecordingStream, timeout_s: float = _DISCONNECT_TIMEOUT_S) -> bool:
+    """``rec.disconnect()`` with a deadline; False if it did not return in ``timeout_s``.
+
+    rerun's disconnect flushes the old sink and can wait forever for a file writer that died
+    (seen after a flush had reported an ENOSPC-dead writer); a stuck stream is abandoned to a
+    daemon thread instead of hanging the demo's shutdown.
+    """
+
+    def run() -> None:
+        with contextlib.suppress(Exception):
+            rec.disconnect()
+
+    thread = threading.Thread(target=run, name="cocarry-rerun-disconnect", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    return not thread.is_alive()
+
+
 class _BlueprintSource:
     """The default blueprint from one rerun blueprint stream for the telemetry's lifetime.
 
@@ -1119,8 +1140,7 @@ class Telemetry:
     def _close_stream(rec: RecordingStream, timeout_s: float = 2.0) -> None:
         with contextlib.suppress(Exception):
             rec.flush(timeout_sec=timeout_s)
-        with contextlib.suppress(Exception):
-            rec.disconnect()
+        _disconnect(rec)
 
     def _stop_live(self) -> None:
         out, self._live, self._live_mode = self._live, None, "off"
@@ -1234,8 +1254,8 @@ class Telemetry:
                 out.rec.flush(timeout_sec=10.0)
             except Exception as error:
                 self._error(f"recording {path}: flush failed: {error}")
-            with contextlib.suppress(Exception):
-                out.rec.disconnect()
+            if not _disconnect(out.rec):
+                self._error(f"recording {path}: rerun's file writer did not shut down; abandoned")
         return path
 
     def _fail_file(self, why: str, flush: bool = False) -> None:

@@ -825,7 +825,8 @@ def test_a_full_disk_gives_an_error_and_the_simulation_keeps_running(
     strict=True,
     reason="app/telemetry.py learns that rerun's file writer died (ENOSPC) only at close: "
     "rerun logs the error itself and keeps accepting data; a flush after each file send "
-    "raises 'File-writer thread shut down prematurely' at once (proposed to its owner)",
+    "reports it at once, but then rerun 0.41's disconnect and its atexit shutdown wait "
+    "forever for the dead writer (the process never exits), so that check is not used",
 )
 def test_a_disk_filling_up_is_reported_while_recording(tiny_disk_file: Path) -> None:
     s = Session(_fast())

@@ -41,7 +41,11 @@ def test_record_toggle_writes_a_loadable_file(demo, tmp_path: Path) -> None:
         path = panel.telemetry.recording_path
         assert path is not None and path.parent == tmp_path and path.suffix == ".rrd"
         assert "rigid" in path.name and "aci" in path.name
-        time.sleep(1.5)  # the control loop runs meanwhile (real time)
+        step0 = demo.session.latest().step
+        deadline = time.monotonic() + 30
+        while demo.session.latest().step < step0 + 500 and time.monotonic() < deadline:
+            time.sleep(0.05)  # the control loop runs meanwhile: 1 s of simulated time
+        assert demo.session.latest().step >= step0 + 500, "the control loop did not run"
         panel.record.value = False
         deadline = time.monotonic() + 10
         while panel.telemetry.recording and time.monotonic() < deadline:
@@ -68,8 +72,10 @@ def test_unwritable_recordings_directory_is_a_message(demo, tmp_path: Path) -> N
         assert "cannot create" in panel.status.content
         assert not panel.telemetry.recording
         step = demo.session.latest().step
-        time.sleep(0.5)
-        assert demo.session.latest().step > step  # the simulation keeps running
+        deadline = time.monotonic() + 30
+        while demo.session.latest().step <= step + 50 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert demo.session.latest().step > step + 50  # the simulation keeps running
         assert np.all(np.isfinite(demo.session.latest().qpos))
     finally:
         panel.telemetry.close()

@@ -441,8 +441,16 @@ def test_background_thread_with_the_real_time_runner(tmp_path: Path) -> None:
         deadline = time.monotonic() + 30.0
         while session.latest().step < 300 and time.monotonic() < deadline:
             time.sleep(0.05)
+        resets0, events0 = session.latest().resets, tel.stats.events
         session.submit(cmd.Reset())
-        time.sleep(0.3)
+        deadline = time.monotonic() + 30.0
+        # Wait for the reset to be applied and for the telemetry thread to have seen it
+        # (it turns the session's "reset" notice into an event on its next capture).
+        while time.monotonic() < deadline and not (
+            session.latest().resets > resets0 and tel.stats.events > events0
+        ):
+            time.sleep(0.05)
+        assert session.latest().resets > resets0, "the reset was never applied"
     finally:
         runner.stop()
         tel.close()

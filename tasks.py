@@ -2,8 +2,8 @@
 """Developer entry point: ``python3 tasks.py demo`` and ``python3 tasks.py test``.
 
 Needs only Python 3.11+ and access to the package registry. It creates ``.venv/`` at the
-repository root (reused when present), installs the project with its test extras pinned by
-``constraints.txt`` (only when ``pyproject.toml`` or ``constraints.txt`` changed), and then runs
+repository root (reused when present), installs the project with its test extras (again only
+when ``pyproject.toml`` changed), and then runs
 
 * ``demo [ARGS...]``: ``cocarry demo ARGS...`` (the browser demo; prints its URL);
 * ``test [PYTEST ARGS...]``: ruff (lint + format check), pyright and the whole pytest suite;
@@ -27,12 +27,7 @@ STAMP = VENV / ".cocarry-install-stamp"
 
 
 def _digest() -> str:
-    h = hashlib.sha256()
-    for name in ("pyproject.toml", "constraints.txt"):
-        path = ROOT / name
-        if path.exists():
-            h.update(path.read_bytes())
-    return h.hexdigest()
+    return hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
 
 
 def _run(cmd: list[str | Path], **kwargs) -> int:
@@ -54,9 +49,7 @@ def ensure_venv() -> None:
     pip = [PY, "-m", "pip", "install", "--disable-pip-version-check", "-q"]
     if _run([*pip, "--upgrade", "pip"]) != 0:
         sys.exit("pip upgrade failed")
-    constraints = ROOT / "constraints.txt"
-    extra = ["-c", constraints] if constraints.exists() else []
-    if _run([*pip, *extra, "-e", f"{ROOT}[test]"]) != 0:
+    if _run([*pip, "-e", f"{ROOT}[test]"]) != 0:
         sys.exit("installing cocarry into .venv failed (see pip's message above)")
     STAMP.write_text(digest)
 

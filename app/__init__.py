@@ -1,1 +1,3 @@
-"""cocarry application layer: CLI, headless session loop, viser UI, rerun telemetry, experiments."""
+"""cocarry: human-robot co-carrying with the Adaptive Collaborative Interface (the browser app and
+its layers).
+"""

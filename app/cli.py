@@ -2,7 +2,7 @@
 ``bench``, ``soak``.
 
 Every flag comes from a frozen dataclass: the subcommand's own fields plus the nested
-:class:`~app.session.SessionParams` (``--object``, ``--controller`` and
+:class:`~cocarry.app.core.session.SessionParams` (``--object``, ``--controller`` and
 ``--session.<group>.<param>`` for every control-law parameter, with the paper's defaults).
 Subcommands whose module has not landed yet exit with status 2 and say so.
 """
@@ -17,8 +17,8 @@ from typing import Annotated, Any, Literal, Union
 
 import tyro
 
-from app.session import SessionParams
-from app.study_mode import StudyModeParams
+from .core.session import SessionParams
+from .study.mode import StudyModeParams
 
 __all__ = ["Demo", "main"]
 
@@ -29,7 +29,7 @@ class Demo:
 
     host: str = "127.0.0.1"
     """Interface to bind. 127.0.0.1 keeps the demo on this machine; 0.0.0.0 lets anyone on
-    the network drive the simulation (:func:`app.demo.start_demo` prints a warning)."""
+    the network drive the simulation (:func:`cocarry.app.web.demo.start_demo` prints a warning)."""
     port: int = 8080
     """TCP port of the web server."""
     speed: float = 1.0
@@ -56,10 +56,10 @@ class Demo:
 
     def run(self) -> int:
         """Run the demo until Ctrl-C (a non-loopback ``host`` gets start_demo's warning)."""
-        from app.demo import run_demo
+        from .web.demo import run_demo
 
         if self.study is not None:
-            from app.study_ui import run_study_demo
+            from .study.panel import run_study_demo
 
             return run_study_demo(
                 self.study,
@@ -71,7 +71,7 @@ class Demo:
             )
         telemetry = None
         if self.rerun != "off" or self.record is not None:
-            from app.telemetry import TelemetryParams
+            from .telemetry.stream import TelemetryParams
 
             telemetry = TelemetryParams(
                 live=self.rerun,
@@ -118,11 +118,11 @@ def _not_yet(sub: str) -> Any:
 def _commands() -> dict[str, Any]:
     commands: dict[str, Any] = {"demo": Demo}
     for sub, module, name in (
-        ("trial", "app.experiment", "Trial"),
-        ("study", "app.study", "Study"),
-        ("study-report", "app.study_mode", "StudyReport"),
-        ("bench", "app.bench", "Bench"),
-        ("soak", "app.soak", "Soak"),
+        ("trial", "cocarry.app.experiment.trial", "Trial"),
+        ("study", "cocarry.app.experiment.batch", "Study"),
+        ("study-report", "cocarry.app.study.mode", "StudyReport"),
+        ("bench", "cocarry.app.tools.bench", "Bench"),
+        ("soak", "cocarry.app.tools.soak", "Soak"),
     ):
         cls = _optional(module, name)
         commands[sub] = _not_yet(sub) if cls is None else cls

@@ -1,7 +1,7 @@
 """Pure control laws of cocarry (no I/O): wrench pipeline, admittance, reference generator, ACI,
 whole-body QP and safety monitor."""
 
-from controllers.aci import (
+from .aci import (
     ACI,
     CONTROLLER_NAMES,
     AdmittanceOnly,
@@ -11,22 +11,22 @@ from controllers.aci import (
     make_controller,
     switch_controller,
 )
-from controllers.admittance import Admittance, AdmittanceParams
-from controllers.reference import (
+from .admittance import Admittance, AdmittanceParams
+from .reference import (
     ReferenceGenerator,
     ReferenceParams,
     SlidingWindowIntegral,
     adaptive_index,
     quat_wxyz_to_matrix,
 )
-from controllers.safety import (
+from .safety import (
     UR16E_MAX_JOINT_SPEED_RAD_S,
     SafetyMonitor,
     SafetyOutput,
     SafetyParams,
     SafetyState,
 )
-from controllers.whole_body import (
+from .whole_body import (
     PlainMinkWholeBody,
     PoseVelocityTask,
     WholeBodyController,
@@ -35,7 +35,7 @@ from controllers.whole_body import (
     damping_factor,
     inverse_right_jacobian_so3,
 )
-from controllers.wrench import (
+from .wrench import (
     GRAVITY_M_S2,
     WrenchParams,
     WrenchPipeline,

@@ -40,8 +40,8 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from controllers.admittance import Admittance, AdmittanceParams
-from controllers.reference import ReferenceGenerator, ReferenceParams
+from .admittance import Admittance, AdmittanceParams
+from .reference import ReferenceGenerator, ReferenceParams
 
 __all__ = [
     "ACI",

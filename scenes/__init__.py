@@ -6,9 +6,9 @@ hand on an arm impedance), :mod:`scenes.world` (MjSpec assembly, the ``World`` h
 :mod:`scenes.mocap` (the MoCap measurement of the hand).
 """
 
-from scenes.human import HumanArmParams
-from scenes.mocap import MocapParams, MocapSensor
-from scenes.objects import (
+from .human import HumanArmParams
+from .mocap import MocapParams, MocapSensor
+from .objects import (
     DEFORMABILITY_OF_PRESET,
     OBJECT_PRESETS,
     PRESET_NAMES,
@@ -17,7 +17,7 @@ from scenes.objects import (
     bending_from_deformability,
     object_preset,
 )
-from scenes.robot import (
+from .robot import (
     ARM_JOINTS,
     BASE_JOINTS,
     ROBOT_JOINTS,
@@ -29,7 +29,7 @@ from scenes.robot import (
     load_robot_model,
     ur16e_dh_fk,
 )
-from scenes.world import GripParams, World, WorldIds, build_world_spec, scene_xml_path
+from .world import GripParams, World, WorldIds, build_world_spec, scene_xml_path
 
 __all__ = [
     "ARM_JOINTS",

@@ -46,7 +46,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from scenes.human import (
+from .human import (
     HUMAN_JOINTS,
     HumanArmParams,
     HumanIndex,
@@ -54,7 +54,7 @@ from scenes.human import (
     set_human_impedance,
     set_human_target,
 )
-from scenes.objects import (
+from .objects import (
     DEFORMABILITY_OF_PRESET,
     PRESET_NAMES,
     ObjectChain,
@@ -63,7 +63,7 @@ from scenes.objects import (
     bending_from_deformability,
     object_preset,
 )
-from scenes.robot import KAIROS_DIR, ROBOT_JOINTS, ROBOT_SCENE_XML, load_robot_model
+from .robot import KAIROS_DIR, ROBOT_JOINTS, ROBOT_SCENE_XML, load_robot_model
 
 __all__ = [
     "GripParams",

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.aci import (
+from cocarry.controllers.aci import (
     ACI,
     CONTROLLER_NAMES,
     AdmittanceOnly,
@@ -16,8 +16,8 @@ from controllers.aci import (
     make_controller,
     switch_controller,
 )
-from controllers.admittance import Admittance, AdmittanceParams
-from controllers.reference import ReferenceGenerator, ReferenceParams
+from cocarry.controllers.admittance import Admittance, AdmittanceParams
+from cocarry.controllers.reference import ReferenceGenerator, ReferenceParams
 
 DT = 0.002
 P0 = np.array([0.7, 0.0, 0.95])

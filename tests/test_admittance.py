@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.admittance import Admittance, AdmittanceParams
+from cocarry.controllers.admittance import Admittance, AdmittanceParams
 
 
 def analytic(F: np.ndarray, M: np.ndarray, D: np.ndarray, v0: np.ndarray, t: float) -> np.ndarray:

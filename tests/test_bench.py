@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app import bench
-from app.bench import Bench, BenchConfig, MinkExamplePeer, format_report, run_bench
-from scenes.objects import PRESET_NAMES
-from scenes.robot import home_qpos, load_robot_model
+from cocarry.app.tools import bench
+from cocarry.app.tools.bench import Bench, BenchConfig, MinkExamplePeer, format_report, run_bench
+from cocarry.scenes.objects import PRESET_NAMES
+from cocarry.scenes.robot import home_qpos, load_robot_model
 
 TINY = BenchConfig(
     settle_s=0.05,

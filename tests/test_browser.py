@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.screenshot import (
+from cocarry.app.tools.screenshot import (
     chromium_path,
     free_port,
     launch_chromium,
@@ -76,7 +76,7 @@ def browser() -> Iterator[Browser]:
     path = _require_browser()
     from playwright.sync_api import sync_playwright
 
-    from app.demo import start_demo
+    from cocarry.app.web.demo import start_demo
 
     # Quarter speed: the control loop then leaves most of the 2 cores to SwiftShader; every
     # check here is about the browser reaching the session, not about dynamics.

@@ -7,12 +7,15 @@ import sys
 
 import pytest
 
-from app.cli import Demo
+from cocarry.app.cli import Demo
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "cocarry.app.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
 
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.commands import SetHandTarget
-from app.session import Session, SessionParams
-from app.steplog import COLUMN
+from cocarry.app.core.commands import SetHandTarget
+from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.core.steplog import COLUMN
 
 MOVE_M = 0.5
 MOVE_S = 2.0
@@ -96,7 +96,7 @@ def test_switching_to_a_lighter_object_retares_and_does_not_drift() -> None:
     """rigid (1 kg) -> rope (0.25 kg) changes the F/T bias by ~3.7 N: the session re-tares
     instead of reading the lost weight as a human force (which would drive the robot at
     ~0.12 m/s)."""
-    from app.commands import SetObject
+    from cocarry.app.core.commands import SetObject
 
     session = Session(SessionParams(object="rigid", controller="admittance"))
     session.run(0.5)

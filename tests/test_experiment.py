@@ -10,30 +10,32 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from app.commands import SetHandTarget, SetHumanArm, Tare
-from app.experiment import (
+from cocarry.app.core.commands import SetHandTarget, SetHumanArm, Tare
+from cocarry.app.core.steplog import COLUMN, StepLog
+from cocarry.app.experiment.trial import (
     HUMAN_COLUMNS,
     INTERVAL_KEYS,
-    INTERVAL_NAMES,
     METRIC_KEYS,
-    MOVEMENT_NAMES,
     PARAM_KEYS,
     TIMESERIES_COLUMNS,
     HumanBehaviour,
-    PathParams,
     PathPlayer,
     Trial,
     VirtualHuman,
     alignment_dam,
     make_subject,
     metrics_from_files,
-    min_jerk,
-    paper_path,
-    path_waypoints,
     read_csv,
     trial_metrics,
 )
-from app.steplog import COLUMN, StepLog
+from cocarry.app.paper.path import (
+    INTERVAL_NAMES,
+    MOVEMENT_NAMES,
+    PathParams,
+    min_jerk,
+    paper_path,
+    path_waypoints,
+)
 
 START = np.array([2.05, 0.0, 1.0])
 
@@ -245,7 +247,7 @@ def test_trial_rejects_bad_flags() -> None:
 
 
 class _KinematicSession:
-    """The parts of :class:`app.session.Session` a :class:`PathPlayer` uses, without physics:
+    """The parts of :class:`core.session.Session` a :class:`PathPlayer` uses, without physics:
     the hand sits on its target and the robot end keeps the start offset (a perfect robot)."""
 
     control_dt_s = 0.002

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenes.mocap import MocapParams, MocapSensor
+from cocarry.scenes.mocap import MocapParams, MocapSensor
 
 DT = 0.002
 

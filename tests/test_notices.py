@@ -18,12 +18,12 @@ import pytest
 import viser
 from rerun.chunk import RrdReader
 
-from app import blueprint as bp
-from app import commands as cmd
-from app.screenshot import free_port
-from app.session import CHANGE_NOTICE_WINDOW_S, Session, SessionParams
-from app.ui import DemoUI
-from scenes.objects import OBJECT_PRESETS
+from cocarry.app.core import commands as cmd
+from cocarry.app.core.session import CHANGE_NOTICE_WINDOW_S, Session, SessionParams
+from cocarry.app.telemetry import blueprint as bp
+from cocarry.app.tools.screenshot import free_port
+from cocarry.app.web.panel import DemoUI
+from cocarry.scenes.objects import OBJECT_PRESETS
 
 _ARROW = "\u2192"
 
@@ -218,7 +218,7 @@ def test_rejected_values_give_no_change_notice(session: Session) -> None:
 def test_notices_reach_the_rerun_event_log(tmp_path: Path) -> None:
     """Through app.telemetry (notices -> TextLog events): the first change and the final value
     of a drag are in the recording."""
-    from app.telemetry import Telemetry, TelemetryParams
+    from cocarry.app.telemetry.stream import Telemetry, TelemetryParams
 
     s = Session(_params())
     tel = Telemetry(s, TelemetryParams())
@@ -292,26 +292,26 @@ def test_a_non_loopback_host_warns_once(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """``cocarry demo --host 0.0.0.0``: one warning (start_demo's), not one from the CLI too."""
-    import app.cli
-    import app.demo
+    import cocarry.app.cli
+    import cocarry.app.web.demo
 
     def no_session(*_a: Any, **_k: Any) -> Any:
         raise _StopError
 
-    monkeypatch.setattr(app.demo, "Session", no_session)
+    monkeypatch.setattr(cocarry.app.web.demo, "Session", no_session)
     with pytest.raises(_StopError):
-        app.cli.main(["demo", "--host", "0.0.0.0", "--port", str(free_port())])
+        cocarry.app.cli.main(["demo", "--host", "0.0.0.0", "--port", str(free_port())])
     captured = capsys.readouterr()
     assert (captured.err + captured.out).count("WARNING") == 1, captured
     out = io.StringIO()
     with pytest.raises(_StopError):
-        app.demo.start_demo(host="0.0.0.0", port=free_port(), out=out)
+        cocarry.app.web.demo.start_demo(host="0.0.0.0", port=free_port(), out=out)
     assert out.getvalue().count("WARNING") == 1
 
 
 @pytest.fixture
 def demo() -> Iterator[Any]:
-    from app.demo import start_demo
+    from cocarry.app.web.demo import start_demo
 
     d = start_demo(host="127.0.0.1", port=free_port(), params=_params(object="rigid"))
     try:

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from scenes.objects import (
+from cocarry.scenes.objects import (
     DEFORMABILITY_OF_PRESET,
     OBJECT_PRESETS,
     PRESET_NAMES,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.reference import (
+from cocarry.controllers.reference import (
     ReferenceGenerator,
     ReferenceParams,
     SlidingWindowIntegral,

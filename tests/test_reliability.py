@@ -1,10 +1,10 @@
 """Reliability and security (issue 8): bad input, physics faults, safety stops, loopback.
 
 Every bad input gets a message (a notice in the snapshot) and the simulation keeps stepping
-afterwards with a finite state. Headless tests drive :class:`app.session.Session` directly in
+afterwards with a finite state. Headless tests drive :class:`core.session.Session` directly in
 simulated time; the browser-side tests use a real ``ViserServer`` with raw websocket clients
 (``tests/test_ui_server.py``); the supervised-loop and loopback tests use the product's
-full stack (:func:`app.demo.start_demo`).
+full stack (:func:`cocarry.app.web.demo.start_demo`).
 """
 
 from __future__ import annotations
@@ -22,15 +22,15 @@ import numpy as np
 import pytest
 import viser
 
-from app import commands as cmd
-from app.demo import start_demo
-from app.runner import SessionRunner
-from app.screenshot import free_port
-from app.session import Session, SessionParams
-from app.snapshot import Snapshot
-from app.soak import listening_sockets
-from app.ui import DemoUI
-from app.wsclient import ViserClient, connect, wait_until
+from cocarry.app.core import commands as cmd
+from cocarry.app.core.runner import SessionRunner
+from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.core.snapshot import Snapshot
+from cocarry.app.tools.screenshot import free_port
+from cocarry.app.tools.soak import listening_sockets
+from cocarry.app.tools.wsclient import ViserClient, connect, wait_until
+from cocarry.app.web.demo import start_demo
+from cocarry.app.web.panel import DemoUI
 
 
 def _fast(**kw: Any) -> SessionParams:
@@ -68,7 +68,7 @@ def _rrd_events(path: Path) -> list[str]:
     """Texts of the ``/events`` log of a recording."""
     from rerun.chunk import RrdReader
 
-    from app import blueprint as bp
+    from cocarry.app.telemetry import blueprint as bp
 
     texts: list[str] = []
     for chunk in RrdReader(str(path)).stream().collect().stream().to_chunks():
@@ -234,7 +234,7 @@ class _Fault:
 def test_an_exception_in_a_step_is_caught_reset_and_the_loop_goes_on(tmp_path: Path) -> None:
     """The real-time :class:`SessionRunner` with a fault injected into one step: counted,
     said (notice and the recording's event log), the session reset, the thread lives on."""
-    from app.telemetry import Telemetry, TelemetryParams
+    from cocarry.app.telemetry.stream import Telemetry, TelemetryParams
 
     s = Session(_fast())
     tel = Telemetry(s, TelemetryParams(file_period_s=0.1))
@@ -790,7 +790,7 @@ def full_disk_file(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[P
 def _record_on(session: Session, path: Path) -> tuple[Any, list[str], int]:
     """Record ``path`` for 3 s of simulation; returns the telemetry, the errors (including a
     refused start) and how many of them came before the telemetry was closed."""
-    from app.telemetry import Telemetry, TelemetryError, TelemetryParams
+    from cocarry.app.telemetry.stream import Telemetry, TelemetryError, TelemetryParams
 
     errors: list[str] = []
     # min_free_mb = 0: only the real write failure can stop it (the free-space check is
@@ -836,7 +836,7 @@ def test_a_disk_filling_up_is_reported_while_recording(tiny_disk_file: Path) -> 
 
 def test_the_panel_takes_no_text_from_users(rig: Rig) -> None:
     """Nothing in the panel is a free text field, so no path (recording or other) can come
-    from user text; recordings get generated names (``app.telemetry.recording_name``)."""
+    from user text; recordings get generated names (``telemetry.stream.recording_name``)."""
     client = rig.client()  # returns once the whole initial state is in
     try:
         kinds = {str(m["type"]) for m in client.snapshot() if str(m["type"]).startswith("Gui")}
@@ -867,8 +867,8 @@ def test_binding_all_interfaces_prints_a_warning(
     without opening the port: the session build is stubbed to stop right after the warning.)"""
     import io
 
-    import app.cli
-    import app.demo
+    import cocarry.app.cli
+    import cocarry.app.web.demo
 
     class _StopError(Exception):
         pass
@@ -876,7 +876,7 @@ def test_binding_all_interfaces_prints_a_warning(
     def no_session(*_a: Any, **_k: Any) -> Any:
         raise _StopError
 
-    monkeypatch.setattr(app.demo, "Session", no_session)
+    monkeypatch.setattr(cocarry.app.web.demo, "Session", no_session)
     out = io.StringIO()
     with pytest.raises(_StopError):
         start_demo(host="0.0.0.0", port=free_port(), out=out)
@@ -888,7 +888,7 @@ def test_binding_all_interfaces_prints_a_warning(
     assert out.getvalue() == ""
     # The CLI flag: ``cocarry demo --host 0.0.0.0`` (stopped at the same place).
     with pytest.raises(_StopError):
-        app.cli.main(["demo", "--host", "0.0.0.0", "--port", str(free_port())])
+        cocarry.app.cli.main(["demo", "--host", "0.0.0.0", "--port", str(free_port())])
     err = " ".join(capsys.readouterr().err.split())
     assert "WARNING: binding" in err and "0.0.0.0" in err and "drive the simulation" in err
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from app.demo import start_demo
-from app.rerun_panel import attach_telemetry
-from app.session import SessionParams
-from app.telemetry import TelemetryError, TelemetryParams
+from cocarry.app.core.session import SessionParams
+from cocarry.app.telemetry.stream import TelemetryError, TelemetryParams
+from cocarry.app.web.demo import start_demo
+from cocarry.app.web.rerun_panel import attach_telemetry
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from scenes.robot import (
+from cocarry.scenes.robot import (
     ARM_JOINTS,
     ROBOT_JOINTS,
     ROBOT_SCENE_XML,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.safety import (
+from cocarry.controllers.safety import (
     UR16E_MAX_JOINT_SPEED_RAD_S,
     SafetyMonitor,
     SafetyOutput,

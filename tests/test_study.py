@@ -11,8 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.experiment import INTERVAL_NAMES, HumanBehaviour
-from app.study import METRICS, TRIAL_COLUMNS, Study, sign_test, summarize, trial_seeds
+from cocarry.app.experiment.batch import (
+    METRICS,
+    TRIAL_COLUMNS,
+    Study,
+    sign_test,
+    summarize,
+    trial_seeds,
+)
+from cocarry.app.experiment.trial import HumanBehaviour
+from cocarry.app.paper.path import INTERVAL_NAMES
 
 
 def test_sign_test_is_the_exact_binomial_test() -> None:

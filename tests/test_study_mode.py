@@ -25,11 +25,10 @@ import numpy as np
 import pytest
 import viser
 
-from app import commands as cmd
-from app.experiment import INTERVAL_NAMES, min_jerk, path_waypoints
-from app.screenshot import free_port
-from app.session import Session, SessionParams
-from app.study_mode import (
+from cocarry.app.core import commands as cmd
+from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.paper.path import INTERVAL_NAMES, min_jerk, path_waypoints
+from cocarry.app.study.mode import (
     LIKERT_STATEMENTS,
     QUESTIONNAIRE_COLUMNS,
     TLX_PAIRS,
@@ -45,7 +44,7 @@ from app.study_mode import (
     read_rows,
     validate_participant_id,
 )
-from app.study_ui import (
+from cocarry.app.study.panel import (
     BLIND_OPTION,
     LIKERT_OPTIONS,
     TLX_OPTIONS,
@@ -53,8 +52,9 @@ from app.study_ui import (
     StudyPanel,
     blind_text,
 )
-from app.ui import DemoUI
-from app.wsclient import connect, wait_until
+from cocarry.app.tools.screenshot import free_port
+from cocarry.app.tools.wsclient import connect, wait_until
+from cocarry.app.web.panel import DemoUI
 
 SCALE = 0.2  # 6 cm down-up, 20 cm square, 2 cm band: reach 1 cm, start zone 5 mm
 PARAMS = StudyModeParams(reps=1, scale=SCALE)
@@ -321,7 +321,7 @@ def _rrd_steps(path: Path) -> np.ndarray:
     """The step numbers of the alpha series in a recording."""
     from rerun.chunk import RrdReader
 
-    from app import blueprint as bp
+    from cocarry.app.telemetry import blueprint as bp
 
     store = RrdReader(str(path)).stream().collect()
     steps: list[int] = []
@@ -610,9 +610,9 @@ def test_append_only_rows_survive_a_torn_line(tmp_path: Path) -> None:
 
 
 def test_attach_study_on_a_running_demo_blinds_it_and_close_restores_it(tmp_path: Path) -> None:
-    from app.demo import start_demo
-    from app.study_mode import attach_study
-    from app.study_ui import BlindSession
+    from cocarry.app.study.mode import attach_study
+    from cocarry.app.study.panel import BlindSession
+    from cocarry.app.web.demo import start_demo
 
     demo = start_demo(host="127.0.0.1", port=free_port(), params=SESSION)
     try:

@@ -20,11 +20,11 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from app import blueprint as bp
-from app import commands as cmd
-from app.session import Session, SessionParams
-from app.steplog import COLUMN
-from app.telemetry import (
+from cocarry.app.core import commands as cmd
+from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.core.steplog import COLUMN
+from cocarry.app.telemetry import blueprint as bp
+from cocarry.app.telemetry.stream import (
     Telemetry,
     TelemetryError,
     TelemetryParams,
@@ -33,8 +33,8 @@ from app.telemetry import (
     paper_path_target,
     recording_name,
 )
-from scenes.objects import ObjectParams
-from scenes.world import World
+from cocarry.scenes.objects import ObjectParams
+from cocarry.scenes.world import World
 
 REPO = Path(__file__).resolve().parents[1]
 RUN_S = 3.0
@@ -255,8 +255,8 @@ def test_killed_process_leaves_a_loadable_file(tmp_path: Path, signum: int) -> N
     script = textwrap.dedent(
         f"""
         import numpy as np
-        from app.session import Session, SessionParams
-        from app.telemetry import Telemetry, TelemetryParams, install_signal_flush
+        from cocarry.app.core.session import Session, SessionParams
+        from cocarry.app.telemetry.stream import Telemetry, TelemetryParams, install_signal_flush
         s = Session(SessionParams(settle_s=0.3, tare_average_s=0.1))
         tel = Telemetry(s, TelemetryParams(file_period_s=0.2), track_points=np.zeros((0, 3)))
         install_signal_flush(tel)
@@ -429,7 +429,7 @@ def test_params_are_validated() -> None:
 
 
 def test_background_thread_with_the_real_time_runner(tmp_path: Path) -> None:
-    from app.runner import SessionRunner
+    from cocarry.app.core.runner import SessionRunner
 
     session = _session()
     tel = Telemetry(session, TelemetryParams(file_period_s=0.1), track_points=TRACK)
@@ -524,7 +524,7 @@ def test_live_tiers_and_shared_rows_and_poses(tmp_path: Path) -> None:
 
 
 def test_paper_path_target_follows_the_experiment_path() -> None:
-    from app.experiment import path_waypoints
+    from cocarry.app.paper.path import path_waypoints
 
     p0 = np.array([2.0, 0.1, 1.0])
     corners = path_waypoints(p0)

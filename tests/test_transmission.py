@@ -42,8 +42,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from scenes.objects import OBJECT_PRESETS, PRESET_NAMES, joint_damping, joint_stiffness
-from scenes.world import World
+from cocarry.scenes.objects import OBJECT_PRESETS, PRESET_NAMES, joint_damping, joint_stiffness
+from cocarry.scenes.world import World
 
 DIRECTIONS = {
     "pull": (1.0, 0.0, 0.0),

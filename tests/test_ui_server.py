@@ -26,11 +26,12 @@ import numpy as np
 import pytest
 import viser
 
-from app import commands as cmd
-from app.demo import start_demo
-from app.screenshot import free_port
-from app.session import Session, SessionParams
-from app.ui import (
+from cocarry.app.core import commands as cmd
+from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.tools.screenshot import free_port
+from cocarry.app.tools.wsclient import GIZMO, connect, wait_until
+from cocarry.app.web.demo import start_demo
+from cocarry.app.web.panel import (
     ALPHA_DEFORMABLE_RGB,
     ALPHA_RIGID_RGB,
     CONTROLLER_OPTIONS,
@@ -41,7 +42,6 @@ from app.ui import (
     alpha_rgb,
     track_waypoints,
 )
-from app.wsclient import GIZMO, connect, wait_until
 
 
 # ------------------------------------------------------------------------ helpers

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from controllers.whole_body import (
+from cocarry.controllers.whole_body import (
     PlainMinkWholeBody,
     PoseVelocityTask,
     WholeBodyController,
@@ -18,7 +18,7 @@ from controllers.whole_body import (
     damping_factor,
     inverse_right_jacobian_so3,
 )
-from scenes.robot import ROBOT_SCENE_XML, ArmServo, home_qpos, load_robot_model
+from cocarry.scenes.robot import ROBOT_SCENE_XML, ArmServo, home_qpos, load_robot_model
 
 DT = 0.002
 

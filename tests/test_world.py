@@ -8,10 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from scenes.human import HUMAN_JOINTS, HumanArmParams
-from scenes.objects import OBJECT_PRESETS, PRESET_NAMES, joint_stiffness
-from scenes.robot import ROBOT_JOINTS, ROBOT_SCENE_XML, load_robot_model
-from scenes.world import World, WorldIds, build_world_spec, scene_xml, scene_xml_path
+from cocarry.scenes.human import HUMAN_JOINTS, HumanArmParams
+from cocarry.scenes.objects import OBJECT_PRESETS, PRESET_NAMES, joint_stiffness
+from cocarry.scenes.robot import ROBOT_JOINTS, ROBOT_SCENE_XML, load_robot_model
+from cocarry.scenes.world import World, WorldIds, build_world_spec, scene_xml, scene_xml_path
 
 G = 9.81
 SETTLE_S = 3.0

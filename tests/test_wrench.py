@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.wrench import (
+from cocarry.controllers.wrench import (
     GRAVITY_M_S2,
     WrenchParams,
     WrenchPipeline,

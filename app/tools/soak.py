@@ -1,13 +1,13 @@
 """``cocarry soak``: the whole demo, unattended, with random and bad input, checked at the end.
 
-A soak starts the product's stack (:func:`app.demo.start_demo`: session, real-time runner,
+A soak starts the product's stack (:func:`web.demo.start_demo`: session, real-time runner,
 viser server and UI) on a free **loopback** port, records it with rerun
 (:mod:`app.telemetry`, one ``.rrd`` file per ``rotate_minutes``) and drives it like a crowd at
 a booth for ``minutes`` of wall time:
 
 * random drags of the hand's gizmo (start / updates at 20 Hz / end, minimum-jerk moves, now
   and then a wild one), sent by one of the connected websocket clients exactly as a browser
-  sends them (or through :meth:`~app.session.Session.submit` when there is no client); a
+  sends them (or through :meth:`~core.session.Session.submit` when there is no client); a
   fraction of the updates are bad values (NaN, inf, 1e9, far outside the reachable space);
 * every few seconds one event: object or controller switch (sometimes ten within a second),
   deformability, admittance, reference generator, tracking gain, human arm, MoCap rate
@@ -53,9 +53,9 @@ from typing import Any
 
 import numpy as np
 
-from app import commands as cmd
-from app.session import SessionParams
-from app.wsclient import ViserClient, connect
+from ..core import commands as cmd
+from ..core.session import SessionParams
+from .wsclient import ViserClient, connect
 
 __all__ = [
     "RecordingCheck",
@@ -169,7 +169,7 @@ def verify_recording(path: str | os.PathLike[str]) -> RecordingCheck:
 
     from rerun.chunk import RrdReader
 
-    from app import blueprint as bp
+    from ..telemetry import blueprint as bp
 
     p = Path(path)
     size = p.stat().st_size if p.exists() else 0
@@ -348,7 +348,9 @@ class _ErrorCounter(logging.Handler):
         self.report = report
 
     def emit(self, record: logging.LogRecord) -> None:
-        if record.name == "app.runner" or record.getMessage().startswith("render frame failed"):
+        if record.name == "cocarry.app.core.runner" or record.getMessage().startswith(
+            "render frame failed"
+        ):
             return
         self.report.logged_errors += 1
         if len(self.report.errors) < 20:
@@ -464,8 +466,8 @@ class _SoakRun:
             self.out.flush()
 
     def run(self) -> SoakReport:
-        from app.demo import start_demo
-        from app.screenshot import free_port
+        from ..web.demo import start_demo
+        from .screenshot import free_port
 
         r = self.report
         self.t_start = time.monotonic()
@@ -507,7 +509,7 @@ class _SoakRun:
             r.recording_note = "not recording (--no-record)"
             return
         try:
-            from app.telemetry import Telemetry, TelemetryParams
+            from ..telemetry.stream import Telemetry, TelemetryParams
         except ImportError as error:  # pragma: no cover - telemetry is part of the app
             r.recording_note = f"telemetry not available ({error}): not recording"
             return
@@ -700,7 +702,7 @@ class _SoakRun:
                     self._gui(ui.object_dropdown, ("rigid", "partial", "rope")[k % 3])
                 time.sleep(0.1)
         elif kind == "speed":
-            from app.ui import SPEED_OPTIONS
+            from ..web.panel import SPEED_OPTIONS
 
             labels = [k for k, v in SPEED_OPTIONS.items() if v >= 0.5]
             self._gui(ui.speed_dropdown, labels[int(rng.integers(len(labels)))])

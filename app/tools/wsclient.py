@@ -44,7 +44,7 @@ from websockets.sync.client import connect as _ws_connect
 __all__ = ["GIZMO", "ViserClient", "camera_message", "connect", "wait_until"]
 
 GIZMO = "/human/gizmo"
-"""Scene name of the hand's transform control (:class:`app.ui.DemoUI`)."""
+"""Scene name of the hand's transform control (:class:`cocarry.app.web.panel.DemoUI`)."""
 
 REPLAY_DONE = "ReplayDoneMessage"
 """Type of the message that ends viser's replay of its state to a new connection."""

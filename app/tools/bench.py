@@ -7,7 +7,7 @@ shared machine):
 * the bare QP solve (the ``daqp.solve`` call of the whole-body controller, same arguments) and
   the whole-body controller call (:meth:`~controllers.whole_body.WholeBodyController.compute`);
 * the ACI update: wrench pipeline + admittance + reference generator;
-* the full control cycle, :meth:`app.session.Session.step` (commands, sensing, MoCap, ACI, QP,
+* the full control cycle, :meth:`core.session.Session.step` (commands, sensing, MoCap, ACI, QP,
   safety, servos, ``mj_step``, divergence check, step log), per preset;
 * the peer pipeline on the same models: mink's plain ``solve_ik`` (``FrameTask`` +
   ``PostureTask``, ``ConfigurationLimit`` + ``VelocityLimit``, daqp) followed by ``mj_step``,
@@ -16,7 +16,7 @@ shared machine):
 * the headless real-time factor at 500 Hz per preset (and the 40-segment rope);
 * object and controller switch latency (the wall time of the step that applies the command);
 * viser render cost per frame with 0, 1 and 3 raw websocket clients;
-* rerun telemetry cost per simulated second (:func:`app.telemetry.measure_overhead`);
+* rerun telemetry cost per simulated second (:func:`cocarry.app.telemetry.stream.measure_overhead`);
 * (full run only) the interactive demo: real-time runner + 30 Hz render thread + one client +
   a rerun recording, for its real-time factor, render rate and process CPU.
 
@@ -53,12 +53,12 @@ import mink
 import mujoco
 import numpy as np
 
-from app import commands as cmd
-from app.session import Session, SessionParams
-from controllers.whole_body import PlainMinkWholeBody, WholeBodyController, WholeBodyParams
-from scenes.objects import PRESET_NAMES, ObjectParams, object_preset
-from scenes.robot import ArmServo
-from scenes.world import World
+from ...controllers.whole_body import PlainMinkWholeBody, WholeBodyController, WholeBodyParams
+from ...scenes.objects import PRESET_NAMES, ObjectParams, object_preset
+from ...scenes.robot import ArmServo
+from ...scenes.world import World
+from ..core import commands as cmd
+from ..core.session import Session, SessionParams
 
 __all__ = ["Bench", "BenchConfig", "MinkExamplePeer", "format_report", "run_bench"]
 
@@ -509,11 +509,11 @@ def raw_clients(server: Any, n: int, timeout_s: float = 30.0) -> Iterator[None]:
 
 
 def _bench_render(session: Session, cfg: BenchConfig) -> dict[str, Any]:
-    """Per-frame cost of :meth:`app.ui.DemoUI.render_once` with 0, 1 and 3 clients."""
+    """Per-frame cost of :meth:`web.panel.DemoUI.render_once` with 0, 1 and 3 clients."""
     try:
         import viser
 
-        from app.ui import DemoUI
+        from ..web.panel import DemoUI
     except ImportError as error:  # pragma: no cover - the UI is part of the app
         return {"error": f"viser UI not importable: {error}"}
     with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner even if not verbose
@@ -572,9 +572,9 @@ def _bench_telemetry(session: Session, cfg: BenchConfig) -> dict[str, Any]:
     the record-only mode stay at the top level (``ms_per_sim_s``, ``ratio_to_control``, ...).
     """
     try:
-        from app.telemetry import TelemetryParams, measure_overhead
+        from ..telemetry.stream import TelemetryParams, measure_overhead
     except ImportError as error:
-        return {"error": f"app.telemetry.measure_overhead not available: {error}"}
+        return {"error": f"cocarry.app.telemetry.stream.measure_overhead not available: {error}"}
     runs: dict[str, list[Any]] = {mode: [] for mode in TELEMETRY_MODES}
     errors: dict[str, str] = {}
     names = list(TELEMETRY_MODES)
@@ -629,8 +629,8 @@ def _bench_interactive(cfg: BenchConfig) -> dict[str, Any]:
     and a rerun recording (telemetry thread), for ``cfg.interactive_s`` of wall time."""
     import tempfile
 
-    from app.demo import start_demo
-    from app.telemetry import Telemetry
+    from ..telemetry.stream import Telemetry
+    from ..web.demo import start_demo
 
     with contextlib.redirect_stdout(io.StringIO()):
         demo = start_demo(port=0, params=SessionParams(settle_s=cfg.settle_s))

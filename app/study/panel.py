@@ -1,6 +1,6 @@
-"""The viser "Study" panel: :class:`app.study_mode.StudyMode` in the browser, blind.
+"""The viser "Study" panel: :class:`cocarry.app.study.mode.StudyMode` in the browser, blind.
 
-:func:`attach_study` puts the panel on a running :class:`app.demo.Demo` without changing
+:func:`attach_study` puts the panel on a running :class:`cocarry.app.web.demo.Demo` without changing
 :mod:`app.ui`: the panel is a folder at the top of the same server-level GUI (every browser
 sees the same protocol), plus a few scene nodes under ``/study`` (the whole path, the start
 zone, the sub-movement under way and the corner to reach).
@@ -8,7 +8,7 @@ zone, the sub-movement under way and the corner to reach).
 Blinding. While a study is attached, the demo's own panel must not tell which controller
 runs, so the panel
 
-* hands :class:`~app.ui.DemoUI` a :class:`BlindSession` instead of the session: its snapshots
+* hands :class:`~web.panel.DemoUI` a :class:`BlindSession` instead of the session: its snapshots
   carry the blind label (``A``/``B``) as the controller, alpha = 0 (the object keeps one colour:
   the admittance controller's alpha is always 0, the ACI's is not) and ``v_adm = v_d = 0``, and
   its notices name controllers by their labels; commands that would change the protocol
@@ -37,10 +37,10 @@ from typing import Any
 import numpy as np
 import viser
 
-from app import commands as cmd
-from app.session import SessionParams
-from app.snapshot import Snapshot
-from app.study_mode import (
+from ..core import commands as cmd
+from ..core.session import SessionParams
+from ..core.snapshot import Snapshot
+from .mode import (
     LIKERT_ANCHORS,
     LIKERT_STATEMENTS,
     RULES_MARKDOWN,
@@ -135,7 +135,7 @@ def blind_snapshot(snap: Snapshot, labels: Mapping[str, str]) -> Snapshot:
 
 
 class BlindSession:
-    """The session as :class:`~app.ui.DemoUI` sees it during a study (see the module docstring).
+    """The session as :class:`~web.panel.DemoUI` sees it during a study (see the module docstring).
 
     Args:
         session: The real session.
@@ -177,7 +177,7 @@ class StudyPanel:
 
     Args:
         server: The demo's server.
-        ui: The demo's :class:`~app.ui.DemoUI` (blinded while attached).
+        ui: The demo's :class:`~cocarry.app.web.panel.DemoUI` (blinded while attached).
         study: The protocol.
         set_speed: The runner's speed setter (the study runs at 1×); None: leave it.
         poll_hz: How often the panel polls the study and refreshes [Hz].
@@ -231,7 +231,7 @@ class StudyPanel:
                 handle.disabled = True
 
     def _demo_folders(self) -> list[Any]:
-        """The demo panel's folders (:attr:`app.ui.DemoUI.folders`)."""
+        """The demo panel's folders (:attr:`cocarry.app.web.panel.DemoUI.folders`)."""
         return list(getattr(self.ui, "folders", {}).values())
 
     def _blind(self) -> None:
@@ -533,7 +533,7 @@ _MISSING = object()
 def attach_study(
     demo: Any, directory: str | os.PathLike[str], params: StudyModeParams | None = None
 ) -> StudyPanel:
-    """Run the study protocol on a running :class:`app.demo.Demo` (started panel).
+    """Run the study protocol on a running :class:`cocarry.app.web.demo.Demo` (started panel).
 
     Args:
         demo: The demo (``.session``, ``.server``, ``.ui``, ``.runner``).
@@ -564,7 +564,7 @@ def run_study_demo(
     render_hz: float = 30.0,
 ) -> int:
     """``cocarry demo --study DIR``: the demo with the study panel, until Ctrl-C (status 0)."""
-    from app.demo import start_demo
+    from ..web.demo import start_demo
 
     p = StudyModeParams() if study is None else study
     session_params = SessionParams() if params is None else params

@@ -1,4 +1,4 @@
-"""Runs a :class:`app.session.Session` in its own thread, paced to real time.
+"""Runs a :class:`cocarry.app.core.session.Session` in its own thread, paced to real time.
 
 The loop advances the session one control period at a time and sleeps so that simulated time
 tracks wall time times a speed factor (0.25x ... 2x for slow motion). When the machine cannot

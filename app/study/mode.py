@@ -1,7 +1,7 @@
 r"""Study mode: the paper's user study (sec. IV-B, IV-D) with real participants in the browser.
 
 :class:`StudyMode` is the protocol as a headless state machine over a running
-:class:`~app.session.Session`; :mod:`app.study_ui` is its viser panel. The state machine only
+:class:`~core.session.Session`; :mod:`app.study_ui` is its viser panel. The state machine only
 reads snapshots and step-log rows and sends commands, like every other client, so a scripted
 participant (tests, :class:`StudyDryRun`) drives exactly the code the browser drives.
 
@@ -38,7 +38,7 @@ in the participant's schedule (so the mapping differs between participants); :cl
 
 Path, progress and intervals
 ----------------------------
-The paper's path (:func:`app.experiment.path_waypoints`, ``path.scaled(scale)``) anchored at
+The paper's path (:func:`experiment.trial.path_waypoints`, ``path.scaled(scale)``) anchored at
 the hand target's home, with the carrying plane at the start height. The hand is compared in
 *gizmo coordinates*: the hand position plus its rest offset from the target (the arm sags by
 the weight it holds, ≈ 1 cm), so the drawn track, the gizmo and the test agree. The trial
@@ -47,7 +47,7 @@ counts as reached when the hand comes within ``reach_m`` of it; the next sub-mov
 when the hand leaves that zone, so the dwell (judging, realigning) at a corner belongs to the
 interval that ends there (as in :mod:`app.experiment`). The trial ends at the step where the
 hand reaches the last corner (``t_e``). Rows are labelled with the interval (1-5) of the
-sub-movement under way; the metrics are :func:`app.experiment.trial_metrics` on those rows:
+sub-movement under way; the metrics are :func:`experiment.trial.trial_metrics` on those rows:
 completion time, D_AM (eq. 7, markers at ``t_s``), per-interval mean alpha and ``|F_H|``, and
 the effort proxy: the mean force the participant's (simulated) arm exerts on the hand.
 
@@ -56,7 +56,7 @@ Files in ``DIR`` (append-only, crash-safe)
 * ``trials.csv`` (:data:`TRIAL_COLUMNS`): one row per finished, aborted or familiarisation run.
 * ``questionnaires.csv`` (:data:`QUESTIONNAIRE_COLUMNS`): one row per participant and controller.
 * ``rrd/<ID>_<phase><n>_<controller>_r<rep>.rrd``: the rerun recording of each run
-  (:class:`app.telemetry.Telemetry`).
+  (:class:`cocarry.app.telemetry.stream.Telemetry`).
 
 Every row is written with one ``write`` of a whole line, flushed and ``fsync``-ed, and ends in
 a CRC-32 of its fields: a line torn by a crash fails its CRC and is skipped when read (the next
@@ -66,7 +66,7 @@ server) entering the same ID resumes with the first trial that has no valid row:
 trial in progress is lost and run again.
 
 ``cocarry study-report DIR`` (:class:`StudyReport`) turns the files into the summary (sign tests
-on per-participant means, :func:`app.study.summarize`) and the figures of ``cocarry study``
+on per-participant means, :func:`experiment.batch.summarize`) and the figures of ``cocarry study``
 (``fig5_<object>.png``, ``fig6_<object>.png``), plus the questionnaires (Fig. 7 of the paper:
 ``fig7_questionnaires.png``).
 """
@@ -94,18 +94,19 @@ from typing import Any, Protocol
 import numpy as np
 import tyro
 
-from app import commands as cmd
-from app.experiment import (
+from ...controllers.aci import CONTROLLER_NAMES
+from ...scenes.objects import PRESET_NAMES
+from ..core import commands as cmd
+from ..core.snapshot import Snapshot
+from ..core.steplog import COLUMN, StepLog
+from ..experiment.trial import trial_metrics
+from ..paper.path import (
     INTERVAL_NAMES,
+    MOVEMENT_INTERVAL,
     MOVEMENT_NAMES,
     PathParams,
     path_waypoints,
-    trial_metrics,
 )
-from app.snapshot import Snapshot
-from app.steplog import COLUMN, StepLog
-from controllers.aci import CONTROLLER_NAMES
-from scenes.objects import PRESET_NAMES
 
 __all__ = [
     "ID_PATTERN",
@@ -256,7 +257,7 @@ INTERVAL_TITLES: tuple[str, ...] = (
     "moving sideways to the left",
 )
 """Interval k's name in the paper (Fig. 4), for the panel."""
-_MOVEMENT_INTERVAL = (1, 1, 2, 3, 4, 5)
+
 _TLX_KEYS = tuple(k for k, _, _ in TLX_SUBSCALES)
 
 _METRIC_COLUMNS: tuple[str, ...] = (
@@ -704,7 +705,7 @@ class PathProgress:
     """Where a hand is along the path (see the module docstring).
 
     Args:
-        waypoints: Corner points [m], Shape (7, 3) (:func:`app.experiment.path_waypoints`).
+        waypoints: Corner points [m], Shape (7, 3) (:func:`experiment.trial.path_waypoints`).
         reach_m: A corner is reached within this distance [m].
         start_zone_m: The hand has started once farther than this from the start [m].
     """
@@ -725,7 +726,7 @@ class PathProgress:
         """Whether the hand has been inside the start zone (a run starts only from there)."""
         self.started = False
         self.index = 0
-        """Sub-movement under way (0 … 5, :data:`app.experiment.MOVEMENT_NAMES`)."""
+        """Sub-movement under way (0 … 5, :data:`cocarry.app.experiment.trial.MOVEMENT_NAMES`)."""
         self.at_corner = False
         """Whether the hand is within reach of the corner that ends movement :attr:`index`."""
         self.done = False
@@ -752,11 +753,11 @@ class PathProgress:
             self.at_corner = True
             if self.index == len(MOVEMENT_NAMES) - 1:
                 self.done = True
-                return _MOVEMENT_INTERVAL[self.index]
+                return MOVEMENT_INTERVAL[self.index]
         elif self.at_corner and not near:
             self.index += 1
             self.at_corner = False
-        return _MOVEMENT_INTERVAL[self.index]
+        return MOVEMENT_INTERVAL[self.index]
 
     @property
     def fraction(self) -> float:
@@ -775,7 +776,7 @@ class PathProgress:
     @property
     def interval(self) -> int:
         """Interval (1-5) of the sub-movement under way; 0 before the start."""
-        return _MOVEMENT_INTERVAL[self.index] if self.started else 0
+        return MOVEMENT_INTERVAL[self.index] if self.started else 0
 
     @property
     def next_corner(self) -> np.ndarray:
@@ -827,7 +828,7 @@ class StudyView:
 
 # ------------------------------------------------------------------------------ the machine
 class SessionLike(Protocol):
-    """What the study needs from a session (an :class:`app.session.Session`)."""
+    """What the study needs from a session (an :class:`cocarry.app.core.session.Session`)."""
 
     control_dt_s: float
     log: StepLog
@@ -850,7 +851,7 @@ _VH = slice(_C["v_h_x"], _C["v_h_z"] + 1)
 class _Recorder:
     """One rerun recording per run, driven from :meth:`StudyMode.poll` (on sim time).
 
-    Each run gets a fresh :class:`app.telemetry.Telemetry` (it starts reading the step log
+    Each run gets a fresh :class:`telemetry.stream.Telemetry` (it starts reading the step log
     where the log is now, so a file holds its run only) that is closed with the file.
     """
 
@@ -863,7 +864,7 @@ class _Recorder:
     def start(self, path: Path) -> Path | None:
         self.stop()
         try:
-            from app.telemetry import Telemetry, TelemetryParams
+            from ..telemetry.stream import Telemetry, TelemetryParams
 
             self.telemetry = Telemetry(
                 self.session, TelemetryParams(live="off"), track_points=self.track
@@ -1424,9 +1425,9 @@ class StudyMode:
 def attach_study(
     demo: Any, directory: str | os.PathLike[str], params: StudyModeParams | None = None
 ) -> Any:
-    """Put the study panel on a running :class:`app.demo.Demo`; returns the
-    :class:`app.study_ui.StudyPanel` (started; ``.close()`` detaches it)."""
-    from app.study_ui import attach_study as _attach
+    """Put the study panel on a running :class:`cocarry.app.web.demo.Demo`; returns the
+    :class:`cocarry.app.study.panel.StudyPanel` (started; ``.close()`` detaches it)."""
+    from .panel import attach_study as _attach
 
     return _attach(demo, directory, params)
 
@@ -1447,7 +1448,7 @@ def _controllers_in(rows: Sequence[Mapping[str, str]]) -> list[str]:
 def _questionnaire_summary(
     rows: Sequence[Mapping[str, str]], controllers: Sequence[str], participants: Sequence[str]
 ) -> dict[str, Any]:
-    from app.study import sign_test
+    from ..experiment.batch import sign_test
 
     items = [f"q{i}" for i in range(1, len(LIKERT_STATEMENTS) + 1)]
     items += [f"tlx_{k}" for k in _TLX_KEYS] + ["tlx_raw", "tlx_weighted"]
@@ -1478,14 +1479,14 @@ def _questionnaire_summary(
 
 
 def study_summary(directory: str | os.PathLike[str]) -> dict[str, Any]:
-    """The summary of a study directory: :func:`app.study.summarize` of the trials (each
+    """The summary of a study directory: :func:`experiment.batch.summarize` of the trials (each
     participant one subject, numbered in ID order; ``participants`` maps back), plus the
     questionnaires (mean, SE, sign test per item) and what was skipped.
 
     Raises:
         StudyFileError: No ``trials.csv`` or files of another version.
     """
-    from app.study import summarize
+    from ..experiment.batch import summarize
 
     folder = Path(directory)
     trials_path = folder / "trials.csv"
@@ -1640,7 +1641,7 @@ class StudyReport:
     def run(self) -> int:
         """Write the report and print the tables; exit status 0, 1 without a valid trial,
         2 when the directory is not a study directory."""
-        from app.study import summary_markdown, write_figures
+        from ..experiment.batch import summary_markdown, write_figures
 
         try:
             summary = study_summary(self.directory)
@@ -1709,7 +1710,7 @@ class StudyDryRun:
     """Rehearse the whole protocol headless with scripted participants (no browser).
 
     Each participant is a virtual human of :mod:`app.experiment` (subject k for the k-th ID)
-    that moves the hand target through the session API (:class:`~app.commands.SetHandTarget`,
+    that moves the hand target through the session API (:class:`~core.commands.SetHandTarget`,
     what the gizmo sends), realigns by the paper's rule, and answers the questionnaires from
     its own measurements (:func:`_scripted_answers`: **not** human opinions). Writes the same
     files as a real session, then the report.
@@ -1728,8 +1729,9 @@ class StudyDryRun:
 
     def run(self) -> int:
         """Run every participant, then :class:`StudyReport`; returns its exit status."""
-        from app.experiment import HumanBehaviour, VirtualHuman, make_subject, paper_path
-        from app.session import Session, SessionParams
+        from ..core.session import Session, SessionParams
+        from ..experiment.trial import HumanBehaviour, VirtualHuman, make_subject
+        from ..paper.path import paper_path
 
         session = Session(SessionParams(object=self.study.object, settle_s=self.settle_s))
         study = StudyMode(session, self.directory, self.study)

@@ -1,4 +1,4 @@
-"""Commands the UI (or any client) sends to a running :class:`app.session.Session`.
+"""Commands the UI (or any client) sends to a running :class:`cocarry.app.core.session.Session`.
 
 Commands are small frozen dataclasses put on a thread-safe queue with ``Session.submit`` and
 applied at the next step boundary, so the control loop never races with the browser. Values
@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from scenes.objects import PRESET_NAMES, ObjectParams, object_preset
+from ...scenes.objects import PRESET_NAMES, ObjectParams, object_preset
 
 __all__ = [
     "Command",
@@ -190,4 +190,4 @@ Command = (
     | Reset
     | Tare
 )
-"""Any command :meth:`app.session.Session.submit` accepts."""
+"""Any command :meth:`cocarry.app.core.session.Session.submit` accepts."""

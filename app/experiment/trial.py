@@ -119,23 +119,27 @@ from typing import Annotated, Any
 import numpy as np
 import tyro
 
-from app.commands import SetHandTarget, SetHumanArm, Tare
-from app.session import Session, SessionParams
-from app.steplog import CHANNELS, COLUMN
-from controllers.aci import CONTROLLER_NAMES
-from scenes.objects import PRESET_NAMES
+from ...controllers.aci import CONTROLLER_NAMES
+from ...scenes.objects import PRESET_NAMES
+from ..core.commands import SetHandTarget, SetHumanArm, Tare
+from ..core.session import Session, SessionParams
+from ..core.steplog import CHANNELS, COLUMN
+from ..paper.path import (
+    INTERVAL_NAMES,
+    Movement,
+    PathParams,
+    min_jerk,
+    paper_path,
+    path_waypoints,
+)
 
 __all__ = [
     "HUMAN_COLUMNS",
     "INTERVAL_KEYS",
-    "INTERVAL_NAMES",
     "METRIC_KEYS",
-    "MOVEMENT_NAMES",
     "PARAM_KEYS",
     "TIMESERIES_COLUMNS",
     "HumanBehaviour",
-    "Movement",
-    "PathParams",
     "PathPlayer",
     "SubjectDistribution",
     "SubjectParams",
@@ -145,20 +149,11 @@ __all__ = [
     "alignment_dam",
     "make_subject",
     "metrics_from_files",
-    "min_jerk",
-    "paper_path",
-    "path_waypoints",
     "read_csv",
     "run_trial",
     "trial_metrics",
     "write_trial",
 ]
-
-INTERVAL_NAMES: tuple[str, ...] = ("lower_lift", "pull", "right", "push", "left")
-"""The paper's five intervals, in order (interval k is ``INTERVAL_NAMES[k - 1]``)."""
-MOVEMENT_NAMES: tuple[str, ...] = ("down", "up", "pull", "right", "push", "left")
-"""The six sub-movements of the path."""
-_MOVEMENT_INTERVAL = (1, 1, 2, 3, 4, 5)
 
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     "t", "interval", "alpha", "f_x", "f_y", "f_z", "v_adm_x", "v_adm_y", "v_adm_z",
@@ -181,117 +176,6 @@ INTERVAL_KEYS: tuple[str, ...] = ("name", "t_start_s", "t_end_s", "alpha_mean", 
 """Keys of each entry of ``metrics.json["intervals"]``."""
 PARAM_KEYS: tuple[str, ...] = ("dt_s", "mass_kg", "damping_ns_m", "window_s", "eps_m")
 """Keys of ``metrics.json["params"]`` (the controller's parameters)."""
-
-
-# ------------------------------------------------------------------------------------ path
-@dataclasses.dataclass(frozen=True)
-class PathParams:
-    """Geometry of the paper's path (see the module docstring).
-
-    Attributes:
-        depth_m: Depth of the lowering in interval 1 [m], in [0, 1]. Default 0.3.
-        side_m: Side of the square on the carrying plane [m], in (0, 3]. Default 1.0.
-        band_m: Half-width of the track band the object must stay in [m], in (0, side_m / 2).
-        right_sign: +1: "right" is +y (the human faces the robot, -x); -1: -y.
-    """
-
-    depth_m: float = 0.3
-    side_m: float = 1.0
-    band_m: float = 0.1
-    right_sign: int = 1
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.depth_m) and 0.0 <= self.depth_m <= 1.0):
-            raise ValueError(f"depth_m must be in [0, 1] [m], got {self.depth_m}")
-        if not (math.isfinite(self.side_m) and 0.0 < self.side_m <= 3.0):
-            raise ValueError(f"side_m must be in (0, 3] [m], got {self.side_m}")
-        if not (math.isfinite(self.band_m) and 0.0 < self.band_m < self.side_m / 2):
-            raise ValueError(f"band_m must be in (0, side_m / 2) [m], got {self.band_m}")
-        if self.right_sign not in (-1, 1):
-            raise ValueError(f"right_sign must be +1 or -1, got {self.right_sign}")
-
-    def scaled(self, factor: float) -> PathParams:
-        """The same path with depth, side and band multiplied by ``factor`` (> 0)."""
-        if not (math.isfinite(factor) and factor > 0):
-            raise ValueError(f"scale factor must be > 0, got {factor}")
-        return dataclasses.replace(
-            self,
-            depth_m=self.depth_m * factor,
-            side_m=self.side_m * factor,
-            band_m=self.band_m * factor,
-        )
-
-
-@dataclasses.dataclass(frozen=True)
-class Movement:
-    """One sub-movement of the hand: straight from ``start`` to ``end`` [m] (world frame)."""
-
-    name: str
-    """One of :data:`MOVEMENT_NAMES`."""
-    interval: int
-    """The paper's interval (1..5) it belongs to."""
-    start: tuple[float, float, float]
-    end: tuple[float, float, float]
-
-    @property
-    def length_m(self) -> float:
-        """Straight-line length [m]."""
-        return float(np.linalg.norm(np.subtract(self.end, self.start)))
-
-
-def path_waypoints(
-    start_m: Sequence[float] | np.ndarray,
-    params: PathParams | None = None,
-    plane_height_m: float | None = None,
-) -> np.ndarray:
-    """Corner points of the path [m], Shape (7, 3).
-
-    Args:
-        start_m: Where the hand holds the object at rest (the path's start) [m], Shape (3,).
-        params: Path geometry (default :class:`PathParams`).
-        plane_height_m: Height of the carrying plane [m]; None: the start's height.
-
-    Returns:
-        start, bottom of the lowering, start of the square (lifted to the plane), then the
-        square's corners after pull, right, push, left (the last is above the start).
-        ``points[i] -> points[i + 1]`` is movement ``MOVEMENT_NAMES[i]``.
-    """
-    p = PathParams() if params is None else params
-    p0 = np.asarray(start_m, dtype=float).reshape(3)
-    z = float(p0[2]) if plane_height_m is None else float(plane_height_m)
-    bottom = p0 - np.array([0.0, 0.0, p.depth_m])
-    s0 = np.array([p0[0], p0[1], z])
-    pull = s0 + np.array([p.side_m, 0.0, 0.0])
-    right = pull + np.array([0.0, p.right_sign * p.side_m, 0.0])
-    push = right - np.array([p.side_m, 0.0, 0.0])
-    return np.stack([p0, bottom, s0, pull, right, push, s0.copy()])
-
-
-def paper_path(
-    start_m: Sequence[float] | np.ndarray,
-    params: PathParams | None = None,
-    plane_height_m: float | None = None,
-) -> tuple[Movement, ...]:
-    """The six sub-movements (see :func:`path_waypoints` for the arguments)."""
-    pts = path_waypoints(start_m, params, plane_height_m)
-    out = []
-    for i, (name, interval) in enumerate(zip(MOVEMENT_NAMES, _MOVEMENT_INTERVAL, strict=True)):
-        a, b = pts[i], pts[i + 1]
-        out.append(
-            Movement(
-                name=name,
-                interval=interval,
-                start=(float(a[0]), float(a[1]), float(a[2])),
-                end=(float(b[0]), float(b[1]), float(b[2])),
-            )
-        )
-    return tuple(out)
-
-
-def min_jerk(s: float) -> float:
-    """Minimum-jerk position profile ``10 s³ - 15 s⁴ + 6 s⁵`` of the phase ``s`` (clipped)."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 
 
 # -------------------------------------------------------------------------------- subjects
@@ -736,7 +620,7 @@ class TrialResult:
 
     Attributes:
         metrics: The ``metrics.json`` content (keys :data:`METRIC_KEYS`).
-        rows: Step-log rows of the whole trial (columns :data:`app.steplog.CHANNELS`),
+        rows: Step-log rows of the whole trial (columns :data:`cocarry.app.core.steplog.CHANNELS`),
             Shape (n, len(CHANNELS)).
         interval: Interval label per row, Shape (n,).
         subject: The subject as it performed (jittered for the trial seed).
@@ -1087,7 +971,10 @@ class _Recorder:
     first step (the session is built inside :func:`run_trial`)."""
 
     def __init__(self, file: Path, path: PathParams, plane_offset_m: float) -> None:
-        from app.telemetry import Telemetry, TelemetryError  # ImportError: not available
+        from ..telemetry.stream import (
+            Telemetry,
+            TelemetryError,
+        )  # ImportError: not available
 
         self._telemetry_cls, self._error_cls = Telemetry, TelemetryError
         self.file, self.path, self.plane_offset_m = file, path, plane_offset_m

@@ -10,7 +10,7 @@ Each :meth:`Session.step` is one control period (2 ms, 500 Hz by default):
 6. the safety monitor (speed clamps, protective stop);
 7. actuators: base velocity set-points, arm servo set-points (``ArmServo``);
 8. ``mj_step`` (``control_dt_s / timestep`` physics steps), divergence check;
-9. one row in the :class:`~app.steplog.StepLog`.
+9. one row in the :class:`~cocarry.app.core.steplog.StepLog`.
 
 Every accepted parameter change gives a notice with the old and new values and their units
 (``admittance: M 6 → 8 kg``); while a slider is dragged, at most one per parameter per
@@ -35,24 +35,24 @@ import mujoco
 import numpy as np
 import tyro
 
-from app import commands as cmd
-from app.snapshot import Snapshot
-from app.steplog import COLUMN, StepLog
-from controllers.aci import (
+from ...controllers.aci import (
     CONTROLLER_NAMES,
     CollaborativeController,
     ControllerParams,
     make_controller,
     switch_controller,
 )
-from controllers.safety import SafetyMonitor, SafetyParams
-from controllers.whole_body import WholeBodyController, WholeBodyParams
-from controllers.wrench import WrenchParams, WrenchPipeline
-from scenes.human import HumanArmParams
-from scenes.mocap import MocapParams, MocapSensor
-from scenes.objects import PRESET_NAMES
-from scenes.robot import ArmServo, load_robot_model
-from scenes.world import World
+from ...controllers.safety import SafetyMonitor, SafetyParams
+from ...controllers.whole_body import WholeBodyController, WholeBodyParams
+from ...controllers.wrench import WrenchParams, WrenchPipeline
+from ...scenes.human import HumanArmParams
+from ...scenes.mocap import MocapParams, MocapSensor
+from ...scenes.objects import PRESET_NAMES
+from ...scenes.robot import ArmServo, load_robot_model
+from ...scenes.world import World
+from . import commands as cmd
+from .snapshot import Snapshot
+from .steplog import COLUMN, StepLog
 
 __all__ = ["CHANGE_NOTICE_WINDOW_S", "Session", "SessionParams", "WorkspaceBox"]
 

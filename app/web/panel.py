@@ -1,8 +1,8 @@
 """The viser scene and control panel of the live demo.
 
 :class:`DemoUI` is a thin shell around a running session: it reads
-:meth:`~app.session.Session.latest` snapshots in its own render thread (default 30 Hz) and
-sends :mod:`app.commands` through :meth:`~app.session.Session.submit`; it never touches the
+:meth:`~core.session.Session.latest` snapshots in its own render thread (default 30 Hz) and
+sends :mod:`app.commands` through :meth:`~core.session.Session.submit`; it never touches the
 session's ``MjData`` and never runs inside a control step. Everything lives on the server-level
 scene and GUI, so every connected browser sees the same simulation and the same panel: a drag
 in any one of them moves the hand target (last writer wins) and the others see it move.
@@ -17,7 +17,7 @@ Scene
   meshes (:class:`GeomRenderer`); the object's capsules (bodies ``obj_*``) coloured by alpha,
   rigid-blue (0) to deformable-orange (1), with the value in a label.
 * The human hand's translation gizmo (sets the hand *target* with
-  :class:`~app.commands.SetHandTarget`), the target's ghost (the ``human_target`` mocap geom)
+  :class:`~core.commands.SetHandTarget`), the target's ghost (the ``human_target`` mocap geom)
   and a thin line from it to the actual hand (the arm impedance's stretch), the wrist force
   ``F_H`` as an arrow at the end-effector scaled to ``|F_H|`` and optional arrows for ``v_h``
   (at the hand), ``v_adm`` and ``v_d`` (at the EE).
@@ -42,12 +42,12 @@ import trimesh
 import viser
 from viser import uplot
 
-from app import commands as cmd
-from app.snapshot import Snapshot
-from controllers.admittance import AdmittanceParams
-from controllers.reference import ReferenceParams
-from scenes.human import HumanArmParams
-from scenes.mocap import MocapParams
+from ...controllers.admittance import AdmittanceParams
+from ...controllers.reference import ReferenceParams
+from ...scenes.human import HumanArmParams
+from ...scenes.mocap import MocapParams
+from ..core import commands as cmd
+from ..core.snapshot import Snapshot
 
 __all__ = [
     "ALPHA_DEFORMABLE_RGB",
@@ -122,7 +122,7 @@ def alpha_rgb(alpha: float) -> tuple[int, int, int]:
 def help_markdown() -> str:
     """The help text shown in the panel (``static/help.md``)."""
     try:
-        return (importlib.resources.files("static") / "help.md").read_text(encoding="utf-8")
+        return (importlib.resources.files("cocarry.static") / "help.md").read_text(encoding="utf-8")
     except (FileNotFoundError, ModuleNotFoundError, OSError):  # pragma: no cover - packaging
         return "Drag the gizmo at the human's hand; the robot co-carries the object."
 
@@ -492,9 +492,9 @@ class DemoUI:
     Args:
         server: A running viser server (the UI uses its server-level scene and GUI, shared by
             all clients).
-        session: Model, :meth:`submit` and :meth:`latest` (an :class:`app.session.Session`).
+        session: Model, :meth:`submit` and :meth:`latest` (an :class:`core.session.Session`).
         set_speed: Called with the speed factor chosen in the panel (e.g.
-            :meth:`app.runner.SessionRunner.set_speed`); None hides the selector.
+            :meth:`cocarry.app.core.runner.SessionRunner.set_speed`); None hides the selector.
         render_hz: Render-loop rate [Hz], in [1, 120].
         track: The path drawn on the floor.
         speed: The runner's speed factor at start (shown in the selector).

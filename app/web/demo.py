@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, TextIO
 
 import viser
 
-from app import commands as cmd
-from app.runner import SessionRunner
-from app.session import Session, SessionParams
-from app.ui import DemoUI
+from ..core import commands as cmd
+from ..core.runner import SessionRunner
+from ..core.session import Session, SessionParams
+from .panel import DemoUI
 
 if TYPE_CHECKING:
-    from app.telemetry import TelemetryParams
+    from ..telemetry.stream import TelemetryParams
 
 __all__ = ["LOOPBACK_HOSTS", "Demo", "demo_url", "run_demo", "start_demo"]
 
@@ -139,8 +139,8 @@ def run_demo(
     panel = None
     try:
         if telemetry is not None or record is not None:
-            from app.rerun_panel import attach_telemetry
-            from app.telemetry import TelemetryError, install_signal_flush
+            from ..telemetry.stream import TelemetryError, install_signal_flush
+            from .rerun_panel import attach_telemetry
 
             try:
                 panel = attach_telemetry(demo, telemetry, record)

@@ -1,6 +1,6 @@
 """The demo's rerun controls: live viewer mode, the served viewer's link, a Record toggle.
 
-:func:`attach_telemetry` starts a :class:`~app.telemetry.Telemetry` for a running demo (its own
+:func:`attach_telemetry` starts a :class:`~telemetry.stream.Telemetry` for a running demo (its own
 thread, never inside the control step) and adds a "Rerun" folder to the viser panel. The panel
 has no free-text input: recordings get generated names under the recordings directory, and
 ``connect`` (which needs a URL) is a command-line choice only.
@@ -15,7 +15,7 @@ from typing import Any
 
 import viser
 
-from app.telemetry import Telemetry, TelemetryError, TelemetryParams
+from ..telemetry.stream import Telemetry, TelemetryError, TelemetryParams
 
 __all__ = ["RerunPanel", "attach_telemetry"]
 
@@ -83,7 +83,7 @@ class RerunPanel:
 def attach_telemetry(
     demo: Any, params: TelemetryParams | None = None, record: str | Path | None = None
 ) -> RerunPanel:
-    """Start telemetry for ``demo`` (an :class:`app.demo.Demo`) and add its panel folder.
+    """Start telemetry for ``demo`` (an :class:`web.demo.Demo`) and add its panel folder.
 
     Args:
         demo: The running demo.

@@ -1,8 +1,8 @@
-"""Rerun telemetry of a running :class:`~app.session.Session`: live streaming and ``.rrd`` files.
+"""Rerun telemetry of a running :class:`~core.session.Session`: live streaming and ``.rrd`` files.
 
 :class:`Telemetry` never runs inside a control step. It drains the session's
-:class:`~app.steplog.StepLog` (one row per control step) in batches and takes
-:meth:`~app.session.Session.latest` snapshots for the 3D scene, either
+:class:`~cocarry.app.core.steplog.StepLog` (one row per control step) in batches and takes
+:meth:`~cocarry.app.core.session.Session.latest` snapshots for the 3D scene, either
 
 * in its own thread (:meth:`Telemetry.start`, for the real-time demo), on wall time; or
 * headless, from the stepping loop (:meth:`Telemetry.on_step`, for trials, tests and
@@ -76,11 +76,11 @@ from rerun._send_columns import TimeColumn
 from rerun.recording_stream import RecordingStream
 from rerun_bindings import ChunkBatcherConfig
 
-from app import blueprint as bp
-from app import commands as cmd
-from app.snapshot import Snapshot
-from app.steplog import COLUMN, StepLog
-from scenes.robot import ROBOT_JOINTS
+from ...scenes.robot import ROBOT_JOINTS
+from ..core import commands as cmd
+from ..core.snapshot import Snapshot
+from ..core.steplog import COLUMN, StepLog
+from . import blueprint as bp
 
 __all__ = [
     "LIVE_MODES",
@@ -327,7 +327,7 @@ def _due(now_s: float, due_s: float, period_s: float) -> bool:
 
 
 class SessionLike(Protocol):
-    """What telemetry reads from a session (an :class:`app.session.Session`)."""
+    """What telemetry reads from a session (an :class:`cocarry.app.core.session.Session`)."""
 
     control_dt_s: float
     log: StepLog
@@ -782,7 +782,7 @@ def _frame_values(snap: Snapshot) -> np.ndarray:
 def _default_track() -> np.ndarray | None:
     """The UI's track waypoints (``app.ui``), or None when the UI cannot be imported."""
     try:
-        from app.ui import TrackSpec, track_waypoints
+        from ..web.panel import TrackSpec, track_waypoints
     except Exception:  # the UI (viser) is optional for telemetry
         return None
     points, _ = track_waypoints(TrackSpec())
@@ -912,7 +912,7 @@ class Telemetry:
         session: The session (reads :attr:`log`, :meth:`latest`, :attr:`model`).
         params: Telemetry parameters; ``params.live`` is started at once.
         track_points: Polyline of the paper's path [m], Shape (n, 3); None: the UI's default
-            track (:func:`app.ui.track_waypoints`) when the UI is importable.
+            track (:func:`cocarry.app.web.panel.track_waypoints`) when the UI is importable.
         on_error: Called (from the telemetry thread) with a message when an output fails
             after it started (e.g. the UI shows it as a notification).
 
@@ -1590,11 +1590,11 @@ def paper_path_target(
 ) -> np.ndarray:
     """Hand target of the paper's path at time ``t_s`` [s] from the start ``p0`` [m], Shape (3,).
 
-    The path is :func:`app.experiment.path_waypoints` (its single definition): down-up
+    The path is :func:`cocarry.app.experiment.trial.path_waypoints` (its single definition): down-up
     (``depth_m``, 2 s each), then the square pull (+x), right (+y), push, left (``side_m``,
     3.5 s each) with 1.5 s pauses; minimum-jerk segments. Ends at ``p0`` after 29 s.
     """
-    from app.experiment import PathParams, min_jerk, path_waypoints
+    from ..paper.path import PathParams, min_jerk, path_waypoints
 
     pts = path_waypoints(p0, PathParams(depth_m=depth_m, side_m=side_m))
     t = float(t_s)
@@ -1694,7 +1694,7 @@ def measure_overhead(
     import tempfile
 
     if session is None:
-        from app.session import Session
+        from ..core.session import Session
 
         session = Session()
     params = TelemetryParams() if params is None else params
@@ -1750,7 +1750,7 @@ def measure_overhead(
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m app.telemetry``: record a headless run of the paper's path, or measure cost."""
-    from app.session import Session, SessionParams
+    from ..core.session import Session, SessionParams
 
     parser = argparse.ArgumentParser(prog="python -m app.telemetry", description=main.__doc__)
     parser.add_argument("--object", default="partial", choices=("rigid", "partial", "rope"))

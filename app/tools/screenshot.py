@@ -128,7 +128,7 @@ def hide_notifications(page: Any) -> None:
 
 def _sweep(session: Any, stop: threading.Event, period_s: float = 6.0) -> None:
     """Move the hand target sideways and back, 0.3 m amplitude, until ``stop`` is set."""
-    from app.commands import SetHandTarget
+    from ..core.commands import SetHandTarget
 
     start = np.asarray(session.latest().p_world_target, dtype=float)
     t0 = time.monotonic()
@@ -148,7 +148,7 @@ def take_screenshot(
     """Start the demo headless, render it in chromium and save a PNG at ``out``."""
     from playwright.sync_api import sync_playwright
 
-    from app.demo import start_demo
+    from ..web.demo import start_demo
 
     demo = start_demo(host="127.0.0.1", port=free_port())
     try:

@@ -1,6 +1,6 @@
 """The paper's study with virtual humans: subjects × controllers × repetitions (× objects).
 
-Each trial is :func:`app.experiment.run_trial`. As in the paper, every subject performs its
+Each trial is :func:`experiment.trial.run_trial`. As in the paper, every subject performs its
 ``controllers × reps`` trials in a randomized order (:func:`trial_seeds`, seeded per
 subject), and a trial's seed is its place in that order: each trial is an independent
 execution (the subject's speed and reaction jitter afresh), as a person never repeats a
@@ -51,15 +51,10 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
-from app.experiment import (
-    INTERVAL_NAMES,
-    HumanBehaviour,
-    PathParams,
-    run_trial,
-    write_trial,
-)
-from controllers.aci import CONTROLLER_NAMES
-from scenes.objects import PRESET_NAMES
+from ...controllers.aci import CONTROLLER_NAMES
+from ...scenes.objects import PRESET_NAMES
+from ..paper.path import INTERVAL_NAMES, PathParams
+from .trial import HumanBehaviour, run_trial, write_trial
 
 __all__ = [
     "BACKENDS",

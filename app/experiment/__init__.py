@@ -1,0 +1,1 @@
+"""The paper's experiment in simulation: virtual humans, trials and the batch study."""

@@ -1,0 +1,1 @@
+"""The study with real participants: protocol, questionnaires, rows, state machine, report, panel."""

@@ -1,0 +1,1 @@
+"""Rerun telemetry: blueprint, live streaming, recordings, the served web viewer."""

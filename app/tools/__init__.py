@@ -1,0 +1,1 @@
+"""Developer tools on top of everything: bench, soak, screenshot, websocket client."""

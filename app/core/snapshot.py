@@ -7,10 +7,15 @@ telemetry, tests) only ever see snapshots, never the live ``MjData``. Arrays are
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-__all__ = ["Snapshot"]
+if TYPE_CHECKING:
+    from .commands import Command
+    from .steplog import StepLog
+
+__all__ = ["SessionLike", "Snapshot"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,3 +88,27 @@ class Snapshot:
     def f_h_norm(self) -> float:
         """``|F_H|`` [N]."""
         return float(np.linalg.norm(self.f_h))
+
+
+class SessionLike(Protocol):
+    """What the shells need from a session (a :class:`~cocarry.app.core.session.Session`): its
+    current model, its step log, commands in and snapshots out. The one definition the UI,
+    telemetry and the study type against, so a study's blind proxy stands in for a session."""
+
+    control_dt_s: float
+    """Control period [s]."""
+    log: StepLog
+    """Per-step rows (:mod:`cocarry.app.core.steplog`)."""
+
+    @property
+    def model(self) -> Any:
+        """The current ``MjModel`` (rebuilt on a topology switch)."""
+        ...
+
+    def submit(self, command: Command) -> None:
+        """Queue a command; the session applies it before its next step."""
+        ...
+
+    def latest(self) -> Snapshot:
+        """The snapshot of the last finished step."""
+        ...

@@ -1,1 +1,2 @@
-"""The study with real participants: protocol, questionnaires, rows, state machine, report, panel."""
+"""The study with real participants: protocol, questionnaires, rows, state machine, report,
+panel."""

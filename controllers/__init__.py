@@ -1,5 +1,5 @@
 """Pure control laws of cocarry (no I/O): wrench pipeline, admittance, reference generator, ACI,
-whole-body QP and safety monitor."""
+whole-body QP and safety monitor. Derivations: ``docs/control.md``."""
 
 from .aci import (
     ACI,

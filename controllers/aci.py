@@ -1,33 +1,18 @@
 r"""The collaborative controllers a user chooses between: the ACI and the admittance baseline.
 
-Both share one interface (:class:`CollaborativeController`) and the same admittance
-(:math:`M \dot v_{adm} + D v_{adm} = F_H`, eq. 3). They differ only in the weight given to the
-human's hand velocity in the reference velocity:
+Both share one interface (:class:`CollaborativeController`), the same admittance
+(:math:`M \dot v_{adm} + D v_{adm} = F_H`, eq. 3) and the same reference integration (eq. 6,
+orientation held at the grasp). They differ only in the weight of the human's hand velocity:
+:math:`v_d = v_{adm} + \alpha v_h` with :math:`\alpha = \hat\alpha` (ACI, eqs. 4–5 with the rest
+rule) or :math:`\alpha = 0` (the baseline). Both compute :math:`\hat\alpha`: the baseline
+reports it as ``Reference.alpha_est`` for display and so that a switch to the ACI starts from
+full windows.
 
-.. math::
-
-    v_d = v_{adm} + \alpha\, v_h, \qquad
-    \alpha = \begin{cases} \hat\alpha & \text{ACI (eqs. 4–5, with the rest rule)} \\
-                           0 & \text{admittance baseline} \end{cases}
-
-and both integrate :math:`x_d` (eq. 6) with the orientation held at the grasp. The estimate
-:math:`\hat\alpha` is computed by *both* controllers: the baseline reports it as
-``Reference.alpha_est`` for display (and so that a switch to the ACI starts from full windows),
-but never uses it (``Reference.alpha`` = 0).
-
-**Switching at runtime** (:meth:`CollaborativeController.take_over` or
-:func:`switch_controller`): the new controller copies the old one's reference pose, admittance
-velocity and both windows, so :math:`x_d` and :math:`v_{adm}` are continuous. The weight
-:math:`\alpha` would still jump (ACI → baseline: :math:`v_d` drops by :math:`\alpha v_h`), so it
-is blended linearly from the old controller's last value to the new controller's own over
-``switch_blend_s`` (default 0.2 s, about one admittance time constant M/D):
-
-.. math::
-
-    \alpha(t) = (1 - w)\,\alpha_{old} + w\,\alpha_{new}(t), \quad
-    w = \min(1, (t - t_s) / T_{blend}),
-
-so :math:`v_d` changes by at most :math:`|v_h|\,dt / T_{blend}` per step from the switch.
+Switching at runtime (:meth:`CollaborativeController.take_over`, :func:`switch_controller`)
+copies the reference pose, the admittance velocity and both windows, so :math:`x_d` and
+:math:`v_{adm}` are continuous, and blends alpha linearly from the old controller's last value
+over ``switch_blend_s`` (about one admittance time constant M/D), so :math:`v_d` changes by at
+most :math:`|v_h|\,dt / T_{blend}` per step. Details: ``docs/control.md``.
 """
 
 from __future__ import annotations

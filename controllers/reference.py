@@ -8,37 +8,14 @@ r"""Reference generator (paper eqs. 4–6): adaptive index alpha, reference velo
     v_d &= v_{adm} + \alpha\, v_h &(5) \\
     x_d &= \int_0^{t_c} \dot x_d\,dt, \quad \dot x_d = [v_d^T, 0^T]^T &(6)
 
-**Rest rule (a deliberate deviation from the bare formula).** Eq. 4 alone has a neutral fixed
-point: if the robot follows the human exactly, :math:`v_d = v_{adm} + \alpha v_h \approx v_h`
-gives :math:`v_{adm} \approx (1 - \alpha) v_h`, and eq. 4 then returns the very alpha that was
-fed in, for any alpha. Stiffness is only observable while the robot lags the human, i.e. at the
-onset of a motion, and at rest (both integrals ≈ 0) the formula gives alpha ≈ 1 (or, with
-:math:`v_{adm} \neq 0`, anything). So every motion started at alpha ≈ 1 and stayed there: a
-prototype measured 0.7–0.9 for a *rigid* object, the opposite of the paper. The fix used here:
-
-.. math::
-
-    \alpha = 0 \quad \text{while} \quad \|\textstyle\int_{t_c - W_l}^{t_c} v_h\,dt\| < r,
-
-with :math:`r` = ``rest_threshold_m`` (default 5 mm) and :math:`\epsilon` = ``eps_m``
-(default 1e-4 m). Each motion therefore starts from alpha = 0 (pure admittance): a rigid object
-transmits the human's force, the robot follows, :math:`\|\int v_{adm}\| \approx \|\int v_h\|`
-and alpha stays ≈ 0; a rope transmits none, :math:`v_{adm} \approx 0` and alpha rises to ≈ 1.
-At rest alpha is 0, so MoCap noise in :math:`v_h` is not fed to the robot. With the rule the
-prototype measured 0.01–0.26 for the rigid object and ≈ 0.7–0.8 for a rope.
-
-Its cost is a dead time at motion onset: alpha stays 0 until the hand has moved :math:`r` within
-the window, i.e. for :math:`r / \|v_h\|` (0.1 s at 5 cm/s, 17 ms at 0.3 m/s), and a hand slower
-than :math:`r / W_l` (2 cm/s with the defaults) never leaves the rest rule: such slow motions are
-led by force alone. When the rule releases, alpha steps from 0 to the formula's value, so
-:math:`v_d` steps by :math:`\alpha v_h`; ``rest_ramp_m`` > 0 turns the step into a linear ramp
-over that much further displacement (more dead time, smoother reference). The default 0 is the
-hard rule the prototype measured. ``rest_threshold_m = 0`` disables the rule and gives the
-paper's bare formula.
-
-The window integrals are exact for samples held over their ``dt`` (zero-order hold), over the
-last :math:`W_l` seconds of *time* (so any ``dt`` works), in O(1) per step
-(:class:`SlidingWindowIntegral`).
+**Rest rule (a deliberate deviation from the bare formula):** alpha = 0 while
+:math:`\|\int_{W_l} v_h\,dt\|` is below ``rest_threshold_m`` (default 5 mm). Eq. 4 alone has a
+neutral fixed point (a robot that follows the human returns any alpha fed in) and gives alpha ≈ 1
+at rest, so it reads a rigid rod as deformable; with the rule each motion starts from pure
+admittance. Its cost is a dead time of ``r / |v_h|`` at motion onset; ``rest_ramp_m`` smooths the
+release, ``rest_threshold_m = 0`` gives the paper's bare formula. The window integrals are exact
+for samples held over their ``dt`` (zero-order hold), over the last W_l seconds of time, in O(1)
+per step (:class:`SlidingWindowIntegral`). Derivation and measurements: ``docs/control.md``.
 """
 
 from __future__ import annotations
@@ -446,7 +423,7 @@ class ReferenceGenerator:
         return self._quat_d
 
     @property
-    def R_world_d(self) -> np.ndarray:  # noqa: N802 (frame names per CONVENTIONS)
+    def R_world_d(self) -> np.ndarray:  # noqa: N802 (frame names, CONTRIBUTING.md)
         """Reference orientation as a matrix, Shape (3, 3) (read-only, shared)."""
         return self._R_d
 

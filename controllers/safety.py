@@ -4,31 +4,18 @@ velocities and the arm forces were constantly monitored and limited").
 Per control step, on the whole-body joint velocity command
 :math:`\dot q = [\dot x_b, \dot y_b, \dot\theta_b, \dot q_1 \dots \dot q_6]`:
 
-* **Clamp (uniform scaling).** The whole vector is scaled by one factor
+* **Clamp:** the whole vector is scaled by one factor so every limit holds (base planar speed
+  norm, yaw rate, each arm joint); the direction is kept, so the end-effector keeps the path the
+  QP asked for, only slower (per-joint clipping would bend it).
+* **Controlled stop:** when :math:`|F_H|` exceeds ``max_force_n`` (or is not finite), the QP
+  fails or the command is not finite, the output ramps to zero, direction kept, each group's
+  change bounded by its ``stop_decel_* · dt`` (≤ 0.5 s with the defaults).
+* **Recovery with hysteresis:** released once :math:`|F_H|` < ``release_force_n`` with the QP
+  succeeding for ``release_hold_s`` without interruption; the output then ramps back up to the
+  clamped command ("recovering") with the same bounds.
 
-  .. math::
-
-      s = \min\left(1,\ \frac{v_{max}}{\|(\dot x_b, \dot y_b)\|},\
-          \frac{\omega_{max}}{|\dot\theta_b|},\ \min_i \frac{\dot q_{i,max}}{|\dot q_i|}\right),
-
-  so every limit holds and the direction of :math:`\dot q` is kept: the end-effector keeps
-  moving along the direction the QP asked for (:math:`J (s \dot q) = s J \dot q`), only slower.
-  Clamping each joint separately would bend the end-effector path and unbalance base vs arm.
-  The base limit is on the planar speed norm, not per axis.
-* **Controlled stop.** When :math:`|F_H|` exceeds ``max_force_n`` (or is not finite), the QP
-  reports failure, or the command is not finite, the output ramps to zero from the last output,
-  scaled uniformly again (direction kept, every component shrinks monotonically) at a bounded
-  deceleration: per step each group (base planar, base yaw, each arm joint) changes by at most
-  its ``stop_decel_* · dt``. The stop time is therefore at most
-  :math:`\max_g |\dot q_g| / a_g` (≤ 0.5 s with the defaults).
-* **Recovery with hysteresis.** The stop is released only after :math:`|F_H|` has stayed below
-  ``release_force_n`` (< ``max_force_n``), with the QP succeeding, for ``release_hold_s``
-  without interruption. The output then ramps from zero to the (clamped) command with the
-  same per-group bounds ("recovering") and passes through once it has caught up.
-
-Every output lies within the limits (up to rounding): outputs are convex combinations of
-clamped commands and zero, and the limit sets (a disc for the base, intervals for the rest) are
-convex.
+Every output lies within the limits: outputs are convex combinations of clamped commands and
+zero, and the limit sets are convex. The clamp factor and the proofs: ``docs/control.md``.
 """
 
 from __future__ import annotations

@@ -1,88 +1,25 @@
 r"""Whole-body controller (paper section III-A): a two-level hierarchy on a mink QP.
 
-The robot is a planar omni base (``base_x``, ``base_y``, ``base_yaw``) carrying a 6-DoF arm,
-:math:`m = n_b + n_a = 9`. Each control step turns the reference ``(x_d, ẋ_d)`` of the
-end-effector site ``ee`` into joint velocities :math:`\dot q \in \mathbb{R}^9`.
+The robot is a planar omni base (``base_x``, ``base_y``, ``base_yaw``) carrying a 6-DoF arm
+(9 DoF). Each control step turns the reference :math:`(x_d, \dot x_d)` of the end-effector site
+``ee`` into joint velocities :math:`\dot q \in \mathbb{R}^9`:
 
-**Task error** (world frame, Shape (6,)):
+* **Primary task** (eq. 1): :math:`\dot q_1 = \arg\min \|\dot x_{ff} + K e - J \dot q\|^2_{W_1}
+  + \|k\,\dot q\|^2_{W_2}` subject to mink's velocity and configuration limits (boxes), solved
+  for :math:`\Delta q = \dot q\,dt` as mink does. :math:`e = [p_d - p;\ \log(R_d R^\top)^\vee]`
+  (world frame) and :math:`J` its exact task Jacobian (the inverse right Jacobian of SO(3) on the
+  rotation rows), so :math:`\dot e = -K e` to first order.
+* **Damping** :math:`k(w)` grows from ``damping_min`` to ``damping_max`` as the arm's
+  manipulability :math:`w = |\det J_a|` falls below ``manipulability_threshold``; the floor
+  keeps the QP Hessian positive definite in the redundant directions.
+* **Secondary task**: the posture gradient :math:`2\gamma W_3 (q_{def} - q)` (no posture on the
+  base, so the base follows the arm) projected into the null space of :math:`J` (strict
+  priority, added around mink's weighted QP) and scaled by the largest :math:`s \in [0, 1]` that
+  keeps the limits, so :math:`J \dot q = J \dot q_1`.
 
-.. math::
-
-    e = x_d \ominus x = \begin{bmatrix} p_d - p \\ \varphi \end{bmatrix},\qquad
-    \varphi = \log(R_d R^\top)^\vee,\ \|\varphi\| \le \pi,
-
-the rotation vector of :math:`R_d R^\top` in world coordinates. Its exact derivative is
-:math:`\dot e = \dot x_{ff} - J \dot q` with the **task Jacobian**
-
-.. math::
-
-    J = \begin{bmatrix} J_p \\ J_r^{-1}(\varphi)\, J_\omega \end{bmatrix}
-    \in \mathbb{R}^{6\times 9},\qquad
-    J_r^{-1}(\varphi) = I + \tfrac12 [\varphi]_\times
-        + \Big(\tfrac{1}{\theta^2} - \tfrac{1 + \cos\theta}{2\theta\sin\theta}\Big)
-          [\varphi]_\times^2,
-
-where :math:`J_p, J_\omega` are MuJoCo's world-frame site Jacobians (``mj_jacSite``) and
-:math:`J_r^{-1}` the inverse right Jacobian of SO(3) (:math:`\theta = \|\varphi\|`). At zero
-orientation error :math:`J` is the usual geometric Jacobian. The feed-forward is
-:math:`\dot x_{ff} = [v_d;\ J_r^{-1}(\varphi)^\top \omega_d]` (the paper holds the orientation,
-:math:`\omega_d = 0`, so :math:`\dot x_{ff} = [v_d; 0]`). With these, a solution of the task
-gives the error dynamics :math:`\dot e = -K e` exactly to first order.
-
-**Primary task** (paper eq. 1), a QP with joint limits:
-
-.. math::
-
-    \dot q_1 = \arg\min_{\dot q}\ \|\dot x_{ff} + K e - J \dot q\|^2_{W_1}
-        + \|k\,\dot q\|^2_{W_2}
-    \quad \text{s.t.}\quad \underline{b} \le \dot q \le \overline{b},
-
-with the paper's :math:`K = \mathrm{diag}(1,1,1,0.1,0.1,0.1)` [1/s],
-:math:`W_1 = 100\,\mathrm{diag}(10,10,10,5,5,5)`, :math:`W_2 = 3 I_9`. The bounds are mink's
-``VelocityLimit`` (UR16e joint speeds, base speeds) intersected with mink's
-``ConfigurationLimit`` (:math:`\gamma_q (q_{min} - q)/dt \le \dot q \le \gamma_q (q_{max} - q)/dt`,
-:math:`\gamma_q = 0.95`), both boxes on :math:`\dot q`. Like mink, the QP is solved for the
-displacement :math:`\Delta q = \dot q\, dt` (every term scales by :math:`dt^2`, so the minimiser
-is the same) and :math:`\dot q_1 = \Delta q / dt`.
-
-**Damping factor** (Chiaverini-style, from the arm's manipulability):
-
-.. math::
-
-    w = \sqrt{\det(J_a J_a^\top)} = |\det J_a|,\qquad
-    k = \begin{cases} k_{min} + (k_{max} - k_{min})(1 - w/w_0)^2 & w < w_0 \\
-                      k_{min} & w \ge w_0, \end{cases}
-
-with :math:`J_a` the 6×6 arm columns of the geometric site Jacobian (frame-invariant: the
-determinant of a rotation/adjoint is 1). Defaults :math:`w_0 = 0.04` (the home posture has
-:math:`w \approx 0.095`), :math:`k_{max} = 1`, :math:`k_{min} = 0.05` (> 0 keeps the QP Hessian
-positive definite in the 3-D redundant directions). :math:`k` is continuous in :math:`w`.
-
-**Secondary task**, projected into the null space of the primary task:
-
-.. math::
-
-    \dot q_0 = -\gamma\,\nabla_q \|q_{def} - q\|^2_{W_3} = 2\gamma\, W_3 (q_{def} - q),\qquad
-    \dot q_n = N \dot q_0,\quad N = I - J^+ J = Z^\top Z,
-
-with :math:`W_3 = \mathrm{diag}(0_3, 1_6)` (no posture on the base, so the base follows the arm)
-and :math:`Z` the right singular vectors of :math:`J` whose singular values are at most
-``null_space_rcond`` × the largest (the Moore-Penrose projector: an orthogonal projector of norm 1
-even near singularities, and :math:`J N = 0` exactly up to round-off). Away from singularities
-the same projection is computed as :math:`\dot q_0 - J^\top (J J^\top)^{-1} J \dot q_0` by a
-Cholesky factorisation, used only when the residual :math:`\|J \dot q_n\|` is at round-off.
-mink's QP is a weighted sum, so this strict priority is added around it. To keep the limits,
-the null-space part is scaled by the largest :math:`s \in [0, 1]` with
-:math:`\underline{b} \le \dot q_1 + s\,\dot q_n \le \overline{b}` (all limits are boxes, so
-:math:`s` is closed-form):
-
-.. math::
-
-    \dot q = \dot q_1 + s\, \dot q_n,\qquad J \dot q = J \dot q_1 .
-
-:class:`PlainMinkWholeBody` builds the same problem the straightforward way (mink tasks and
-``mink.solve_ik``, ``np.linalg.pinv``) as a cross-check and benchmark peer;
-:class:`WholeBodyController` assembles the identical QP from cached arrays and calls daqp directly.
+:class:`WholeBodyController` assembles the QP from cached arrays and calls daqp directly;
+:class:`PlainMinkWholeBody` builds the same problem with mink's tasks and ``solve_ik`` as the
+cross-check and benchmark peer. The full derivation: ``docs/control.md``.
 """
 
 from __future__ import annotations

@@ -1,40 +1,21 @@
 r"""F/T preprocessing: from the raw flange sensor reading to the human's force in the world frame.
 
-The MuJoCo ``force``/``torque`` sensors on ``ft_site`` report what the flange (the arm side)
-exerts on the tool subtree (hand + grasped object end), expressed in the site frame. In static
-equilibrium the flange carries the hand's weight, the share of the object's weight hanging on the
-hand, and the force the human pushes through the object, all with a minus sign:
+MuJoCo's ``force``/``torque`` sensors on ``ft_site`` report what the flange exerts on the tool
+subtree (hand + grasped object end), in the site frame: in equilibrium
+:math:`R\,f_{site} = -m_h g - F_{obj \to hand}`. The human's force is therefore
 
 .. math::
 
-    R\,f_{site} = -m_h g - F_{obj \to hand},
-
-with :math:`g = (0, 0, -9.81)` m/s² the gravity vector. The human's force transmitted through the
-object is therefore
-
-.. math::
-
-    F_H = -\left(R\,f_{site} + m_h g - F_0\right),
-
-where :math:`R` = ``R_world_site`` and :math:`F_0` is the world-frame bias stored at tare time
-(the object's weight share; also the hand's weight when ``hand_mass_kg`` is left at 0). The same
-holds for torques about the site origin, with the hand's gravity torque depending on orientation:
-
-.. math::
-
+    F_H = -\left(R\,f_{site} + m_h g - F_0\right),\qquad
     \tau_H = -\left(R\,\tau_{site} + (R\,c_h) \times m_h g - \tau_0\right),
 
-:math:`c_h` = ``hand_com_site_m`` being the hand's centre of mass in the site frame. The hand's
-gravity force is constant in the world frame (so for forces the compensation only changes what
-the tare stores), but its torque about the sensor is not: compensating by the *current*
-orientation keeps a re-oriented hand from producing fake torque.
-
-Getting the sign wrong turns the admittance into positive feedback (measured: it blows up within
-the first interval), so the sign is tested against a synthetic equilibrium.
-
-After bias removal, each signal is low-pass filtered with an exact first-order discretisation and
-passed through a norm dead-band (see :class:`WrenchParams`). Only :math:`F_H` feeds the
-admittance; the torque path is optional and exists for display and safety.
+with :math:`R` = ``R_world_site``, :math:`g = (0, 0, -9.81)` m/s², :math:`F_0, \tau_0` the
+world-frame bias stored at tare time and :math:`c_h` = ``hand_com_site_m``. The hand's gravity
+torque is compensated by the current orientation, so a re-oriented hand produces no fake torque.
+The sign matters: flipped, the admittance is positive feedback and blows up, so it is tested
+against a synthetic equilibrium. Each signal is then low-pass filtered (exact first order) and
+passed through a norm dead-band (:class:`WrenchParams`). Only :math:`F_H` feeds the admittance;
+the torque path is for display and safety. Derivation: ``docs/control.md``.
 """
 
 from __future__ import annotations
@@ -126,9 +107,9 @@ class WrenchParams:
 
     Attributes:
         cutoff_hz: First-order low-pass cut-off [Hz], > 0; ``math.inf`` disables filtering.
-            Default 20 Hz (τ ≈ 8 ms, a ≈ 0.22 per sample at 500 Hz): the prototype used it and
-            found the loop insensitive to the filter; it adds far less phase lag inside the
-            force loop than the ros2 default coefficient 0.05 per sample (≈ 4.1 Hz at 500 Hz).
+            Default 20 Hz (τ ≈ 8 ms, a ≈ 0.22 per sample at 500 Hz): far less phase lag inside
+            the force loop than the ros2 default coefficient 0.05 per sample (≈ 4.1 Hz at
+            500 Hz); the loop is insensitive to it (``docs/calibration.md``).
         deadband_n: Norm dead-band on the human force [N], >= 0. Default 0.5 N.
         torque_deadband_nm: Norm dead-band on the human torque [N·m], >= 0. Default 0.05 N·m.
         hand_mass_kg: Mass of the tool (hand) below the sensor [kg], >= 0. Default 0: then the

@@ -1,9 +1,9 @@
 """MuJoCo worlds for cocarry: the Kairos-like robot, the human hand and the carried objects.
 
-Modules: :mod:`scenes.robot` (robot MJCF, UR16e DH, servo interface), :mod:`scenes.objects`
-(the capsule-chain object family and its runtime deformability), :mod:`scenes.human` (the
-hand on an arm impedance), :mod:`scenes.world` (MjSpec assembly, the ``World`` handle) and
-:mod:`scenes.mocap` (the MoCap measurement of the hand).
+Modules (``cocarry.scenes.*``): ``robot`` (robot MJCF, UR16e DH, servo interface), ``objects``
+(the capsule-chain object family and its runtime deformability), ``human`` (the hand on an arm
+impedance), ``world`` (MjSpec assembly, the ``World`` handle) and ``mocap`` (the MoCap
+measurement of the hand). Parameter values and why: ``docs/calibration.md``.
 """
 
 from .human import HumanArmParams

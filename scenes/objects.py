@@ -1,67 +1,29 @@
 """The carried object: one capsule-chain family whose deformability is a parameter.
 
-Model
------
-The object is a chain of ``n_segments`` capsules of equal length ``l = L / N`` along the
-object's local +x axis. Consecutive segments are joined by a *hinge pair*: ``obj_jv<i>``
-about the segment's local y axis (vertical bending, in the x-z plane when the object lies
-flat) and ``obj_jl<i>`` about its local z axis (lateral bending, in the x-y plane). There is
-no stretch or twist DoF, so the object is inextensible: pulling transmits like a rigid body
-whatever the bending stiffness. Each hinge carries a linear spring and damper
+A chain of ``n_segments`` capsules of length ``l = L / N`` along the object's local +x axis.
+Neighbours are joined by a hinge pair: ``obj_jv<i>`` about the local y axis (vertical bending)
+and ``obj_jl<i>`` about the local z axis (lateral bending). No stretch or twist DoF: the object
+is inextensible, so a pull transmits like a rigid body whatever the bending stiffness. Each hinge
+is a linear spring-damper with its own EI per axis (a flat strip is soft vertically, stiff
+sideways):
 
     k = EI · N / L            [N·m/rad]   (discretised Euler-Bernoulli beam, EI in N·m²)
-    c = max(c_min, r · k)     [N·m·s/rad] (c_min = 0.005, r = 0.01 s)
+    c = max(c_min, r · k)     [N·m·s/rad]
 
-with its own EI per axis, so a flat strip (soft vertically, stiff sideways) is anisotropic.
-``c >= k · dt`` keeps the chain stable at dt = 2 ms even for EI = 7000 N·m² (the stiff
-spring relaxes with time constant ``c / k = 10 ms``; see
-``/work/shared/notes/platform-notes.md``). The open chain is stable under ``implicitfast``;
-the full world, where the human closes the loop with a weld, uses ``discrete``
-(:mod:`scenes.world`). Behaviour (sag, buckling on push, taut rope on pull) comes from the
-physics of this chain, not from scripted forces: ``tests/test_objects.py`` checks a
-cantilever's tip deflection against the discrete beam ``P l³/EI Σ j²`` within 1 %.
-
-Default segment count: N = 16 (≈ 50-80 µs per ``mj_step`` in the full world on this 2-core
-machine; the closed-loop prototype calibrated the ``partial`` preset at N = 16; N = 20 moved
-its push buckling).
-
-Calibration of ``partial`` (physical parameters only): EI_vert 0.7 / EI_lat 120 N·m². The
-closed-loop prototype (``aci-closed-loop.md``) found EI_vert 0.7 / EI_lat 300 for the
-paper's alpha per interval, and so did this project while its robot's base yaw drive leaked
-(velocity gain 1500 N·m·s/rad) and its grip was 1000 N·m/rad: both made the *robot* look
-sideways-compliant, which the reference generator counted as deformation of the object.
-With the stiffer yaw drive and grip (``scenes/kairos/kairos.xml``, :class:`scenes.world.
-GripParams`) EI_lat 300 gave a sideways alpha of 0.40 / 0.41 (right / left, ACI, subjects
-1-4, seed 0) and EI_lat 120 gave 0.62 / 0.62 (the paper ≈ 0.6); lower_lift, pull and push
-did not change (0.74 / 0.04 / 0.07). Its F/T transmission (``tests/test_transmission.py``,
-% of rigid): pull 97, push 40 (buckles), sideways 47, lift/lower 5-9.
-
-Presets (same length 1.1 m, radius 15 mm and N, so switching between them is a parameter
-change at runtime; mass 1.0 kg, the rope 0.25 kg, held with 0.2 m of slack, see
-``ObjectParams.hold_slack_m``):
-
-========  =====================  ====================  ==========================================
-preset    EI vertical [N·m²]     EI lateral [N·m²]     meaning
-========  =====================  ====================  ==========================================
-rigid     7000                   7000                  aluminium profile (40x40 mm class)
-partial   0.7                    120                   the paper's flat strip: sags and buckles
-                                                       vertically, stiffer sideways
-rope      1e-3                   1e-3                  negligible bending stiffness
-========  =====================  ====================  ==========================================
-
-Continuous deformability ``d`` in [0, 1]: ``d = 0`` is rigid, ``d = 0.5`` partial, ``d = 1``
-rope; each axis' EI is interpolated log-linearly between the neighbouring presets
-(``log EI`` piecewise linear in ``d``). :class:`ObjectChain` changes it at runtime without
-recompiling: it writes ``model.jnt_stiffness`` and ``model.dof_damping`` and, when any joint
-gets stiffer, first sets the spring rest shape ``model.qpos_spring`` to the chain's current
-shape (so the stiffer springs exert no sudden torque: no force spike), then relaxes the
-rest shape back to straight with a smoothstep over ``relax_s`` (default 2 s), one
-:meth:`ObjectChain.step` per physics step.
+``c >= k · dt`` keeps even the stiffest chain stable at dt = 2 ms (under ``implicitfast``; the
+full world uses ``discrete``, see :mod:`cocarry.scenes.world`). Sag, buckling on push and a taut
+rope on pull come from this physics, not from scripted forces (``tests/test_objects.py`` checks
+a cantilever against the discrete beam ``P l³/EI Σ j²`` within 1 %). Presets ``rigid``,
+``partial``, ``rope`` sit at deformability d = 0, 0.5, 1; ``log EI`` is linear in d between
+them. :class:`ObjectChain` changes stiffness at runtime without recompiling (it writes
+``model.jnt_stiffness``, ``dof_damping``) and without a force spike (on stiffening the rest shape
+``qpos_spring`` is set to the current shape, then relaxes to straight). Values and why:
+``docs/calibration.md``.
 
 Names: bodies ``obj_seg<i>``, geoms ``obj_geom<i>``, joints ``obj_jv<i>`` / ``obj_jl<i>``
-(i = 1 .. N-1), sites ``obj_end_robot`` (s = 0, where the robot holds it), ``obj_end_human``
-(s = L), markers ``marker_robot`` (s = inset) and ``marker_human`` (s = L - inset).
-The object's frame is that of ``obj_seg0``: origin at the robot end, x along the object.
+(i = 1 .. N-1), sites ``obj_end_robot`` (s = 0), ``obj_end_human`` (s = L), markers
+``marker_robot`` (s = inset) and ``marker_human`` (s = L - inset). The object's frame is that of
+``obj_seg0``: origin at the robot end, x along the object.
 """
 
 from __future__ import annotations

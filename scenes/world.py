@@ -1,40 +1,25 @@
 """The whole world in code (MjSpec): robot + floor/lights + object + human hand.
 
-Assembly
---------
-* Robot, floor and lights come from ``scenes/kairos/scene.xml`` (which includes
-  ``kairos.xml``), loaded as an :class:`mujoco.MjSpec`; nothing of the robot is changed.
-* The object (:mod:`scenes.objects`) is rooted in the robot hand's subtree: its first
-  segment ``obj_seg0`` sits at the robot's ``grasp`` site and hangs from the hand through the
-  ball joint ``obj_grip``, a rotational spring-damper standing for the SoftHand's compliant
-  grasp (default 20 000 N·m/rad, 200 N·m·s/rad, see :class:`GripParams`; the
-  translational compliance is the arm servos'). The F/T sensor therefore measures the hand,
-  the object and everything the human transmits through it.
-* The human hand (:mod:`scenes.human`, slides + wrist ball joint) holds the other end: a
-  site-to-site ``weld`` ``obj_end_human`` ↔ ``human_grip`` (the sites are made to coincide,
-  no ``relpose``, so there is no preload from ``qpos0``). The weld itself is nearly rigid
-  (solref 5 ms, solimp 0.99-0.999): the human side's compliance is the wrist (20 N·m/rad)
-  and the arm impedance (500 N/m). There is one loop closure only, so a rigid object is not
-  over-constrained (no two stiff welds).
-* Integrator ``discrete`` instead of ``scene.xml``'s ``implicitfast`` (same dt, 2 ms): the
-  closed loop robot - chain - weld - human wrist was *unstable* under ``implicitfast``
-  (measured here: the rope diverged with mjWARN_BADQACC within 3 s, the partial strip grew
-  a lateral oscillation over 10 s, for weld time constants 4-50 ms; only ``Euler`` or
-  removing the wrist DoF avoided it). ``implicitfast`` solves the constraint with the plain
-  inertia and integrates with the damped one, and the chain's joints are heavily damped
-  (c >> I/dt); ``discrete`` solves constraints and damping in one metric. With it every
-  preset rests and is driven without a warning, at ≈ 50-80 µs per step.
-* Keyframe ``home``: the robot's ``home`` (carrying posture, ee at (0.95, 0, 1.0) m), the
-  object straight along the grasp's x axis, the hand and its target at the object's end.
-  A model opened in a viewer starts at ``qpos0`` (arm stretched): load key ``home``.
-  A straight object is not an equilibrium (it sags); allow ≈ 3 s to settle.
+* Robot, floor and lights: ``scenes/kairos/scene.xml`` (including ``kairos.xml``), unchanged.
+* The object (:mod:`cocarry.scenes.objects`) hangs from the robot hand: ``obj_seg0`` sits at
+  the ``grasp`` site on the ball joint ``obj_grip``, a rotational spring-damper for the
+  SoftHand's grasp (:class:`GripParams`). The F/T sensor therefore measures the hand, the object
+  and everything the human transmits through it.
+* The human hand (:mod:`cocarry.scenes.human`) holds the other end through a nearly rigid
+  site-to-site weld ``obj_end_human`` - ``human_grip`` (the sites coincide: no preload). One loop
+  closure only, so a rigid object is not over-constrained.
+* Integrator ``discrete`` (same dt, 2 ms): the closed loop robot - chain - weld - human wrist is
+  unstable under ``scene.xml``'s ``implicitfast``, which solves the constraints with the plain
+  inertia while the chain's joints are heavily damped; ``discrete`` solves constraints and
+  damping in one metric (measurements: ``docs/calibration.md``).
+* Keyframe ``home``: the robot's carrying posture, the object straight along the grasp's x axis,
+  the hand and its target at the object's end. A model opened in a viewer starts at ``qpos0``
+  (arm stretched): load key ``home``, and allow ≈ 3 s for the object to sag and settle.
 
-qpos/qvel order: the robot's 9 joints first (``ROBOT_JOINTS``), then ``obj_grip`` and the
-chain's hinges, then ``human_x/y/z`` and ``human_wrist``.
-
-Generated files: ``scenes/kairos/scene_<preset>.xml`` hold exactly what
-:func:`build_world_spec` builds for each preset (regenerate with
-``python -m scenes.world``; ``tests/test_world.py`` checks they are in sync).
+qpos/qvel order: the robot's 9 joints (``ROBOT_JOINTS``), ``obj_grip`` and the chain's hinges,
+then ``human_x/y/z`` and ``human_wrist``. ``scenes/kairos/scene_<preset>.xml`` hold exactly what
+:func:`build_world_spec` builds per preset (regenerate with ``python -m cocarry.scenes.world``;
+``tests/test_world.py`` checks they are in sync).
 """
 
 from __future__ import annotations
@@ -84,22 +69,19 @@ class GripParams:
     robot_stiffness_nm_rad: float = 20000.0
     """Rotational stiffness of the robot's (SoftHand) grasp, ball joint ``obj_grip``
     [N·m/rad]. A hand closed around a rod resists rotation far more than it yields in
-    translation. With 300 a rigid object transmitted only 28 % of the pull force sideways;
-    with 1000 the far end of a 1.1 m rigid rod moved F L² / k ≈ 5-10 mm before the robot
-    did, which the reference generator reads as deformation: rigid ACI alpha 0.46 in
-    ``lower_lift`` (subjects 1-4, seed 0), 0.15 with 20 000 (0.19 with 10 000, 0.14 with
-    30 000)."""
+    translation; a softer grasp lets the far end of a rigid rod move before the robot does,
+    which the reference generator reads as deformation (``docs/calibration.md``)."""
     robot_damping_nms_rad: float = 200.0
     """Rotational damping of the robot's grasp [N·m·s/rad]: 0.01 s times the stiffness, the
-    ratio of the object's hinges, which keeps the explicit spring stable at dt = 2 ms
-    (c >= k dt) on the lightest first segment (a rope's); damping ratio ≈ 0.6 with a rigid
-    rod and the human hand (≈ 1.6 kg·m² about the grasp). The alpha of the rigid rod is
-    the same within 0.01 for 50-300 at 20 000."""
+    ratio of the object's hinges, so ``c >= k dt`` keeps the spring stable at dt = 2 ms on the
+    lightest first segment (a rope's); damping ratio ≈ 0.6 with a rigid rod and the human
+    hand."""
     human_weld_solref: tuple[float, float] = (0.005, 1.0)
     """solref (time constant [s], damping ratio) of the human-end weld."""
     human_weld_solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)
-    """solimp of the human-end weld. Impedance close to 1 makes it nearly rigid: with the
-    default 0.9-0.95 it acted as a ≈ 300 N/m spring because the chain's end is light."""
+    """solimp of the human-end weld. Impedance close to 1 makes it nearly rigid (MuJoCo's
+    default 0.9-0.95 makes it a ≈ 300 N/m spring on the chain's light end); the human side's
+    compliance is the wrist and the arm impedance."""
 
     def __post_init__(self) -> None:
         if not self.robot_stiffness_nm_rad > 0:

@@ -1,35 +1,29 @@
 <!--
-  Kairos-like mobile manipulator for cocarry.
+  Kairos-like mobile manipulator for cocarry. Units: m, kg, s, rad.
 
   * Omnidirectional base (SUMMIT-XL STEEL class, 1.0 x 0.7 x 0.5 m, 120 kg) on planar joints
-    base_x, base_y (world axes) and base_yaw, driven by velocity actuators
-    (|v| <= 1 m/s, |yaw rate| <= 1.5 rad/s). Their gains kv stand for the drives' velocity
-    loops and give every axis the same bandwidth kv / inertia ≈ 630 rad/s (planar 100 000
-    N·s/m on ≈ 158 kg, yaw 18 000 N·m·s/rad on ≈ 29 kg·m² at home, arm included). A P-only
-    loop lets a disturbance torque tau through as a yaw-rate error tau / kv: with the
-    earlier yaw kv 1500 the human's pull on the carried object (≈ 10 N·m about the base)
-    turned the base ≈ 4 mrad/s off its command while it turned sideways, ≈ 13 mrad of
-    end-effector yaw per 1 m sideways move (≈ 14 mm at the far end of the object), which
-    the whole-body task (orientation gain 0.1 1/s) removed only slowly.
+    base_x, base_y (world axes) and base_yaw, driven by velocity actuators (|v| <= 1 m/s,
+    |yaw rate| <= 1.5 rad/s). Their gains kv stand for the drives' velocity loops and give every
+    axis the same bandwidth kv / inertia (about 630 rad/s). A P-only loop lets a disturbance
+    torque through as a velocity error torque / kv, so the yaw gain is high: the human's pull
+    must not turn the base off its command.
   * UR16e arm with the real DH kinematics (d1 0.1807, a2 -0.4784, a3 -0.36, d4 0.17415,
     d5 0.11985, d6 0.11655 m): every link body sits in its standard-DH frame, so the joint
     axis is the body's local z. The arm base is turned 180 deg about z, as on a real UR
     (ROS base_link vs base), so shoulder_pan = 0 points the arm forward (+x).
     Link masses from the UR16e description (7.369, 10.45, 4.321, 2.18, 2.033, 0.907 kg).
-    Position servos (UR servoj-like): to command a joint velocity qdot_des integrate
-    q_des and send ctrl = q_des + (kv / kp) qdot_des. Servo stiffness kp: 20 000 N·m/rad
-    (shoulder, elbow), 16 000 N·m/rad (wrists; kv / kp = 0.02 s on every joint). With the
-    wrists at 8000 a load at the far end of a carried 1.1 m rod deflected them by
-    F L / kp, which the ACI read as deformation of a rigid object: rigid alpha in
-    lower_lift 0.19 (12 subjects, seed 0), 0.08 with 16 000. Gravity of the arm links is
-    compensated through the actuators (actuatorgravcomp), so zero velocity holds still.
+  * Position servos (UR servoj-like): to command a joint velocity qdot_des integrate q_des and
+    send ctrl = q_des + (kv / kp) qdot_des (kv / kp = 0.02 s on every joint). The servos are
+    stiff because a load F at the far end of the carried rod deflects them by F L / kp, which
+    the ACI reads as deformation of a rigid object. Gravity of the arm links is compensated
+    through the actuators (actuatorgravcomp), so zero velocity holds still.
   * An F/T sensor (site ft_site, sensors ft_force / ft_torque) between the flange and a
     0.5 kg hand (SoftHand class). The hand body is not gravity-compensated: the sensor
     reads its weight, as a real wrist sensor does. Sites: ee (the TCP the whole-body
     controller tracks) and grasp (where the object is held, x-axis along the object),
     coincident, aligned with the world frame at the home posture.
 
-  Units: m, kg, s, rad.
+  Every gain, and what was measured to choose it: docs/calibration.md.
 -->
 <mujoco model="kairos">
   <compiler angle="radian" autolimits="true"/>

@@ -34,10 +34,11 @@ def _warnings(data: mujoco.MjData) -> dict[str, int]:
 
 @pytest.mark.parametrize("preset", PRESET_NAMES)
 def test_generated_scene_files_are_in_sync(preset: str) -> None:
-    """scene_<preset>.xml is exactly what the code builds (regenerate: python -m scenes.world)."""
+    """scene_<preset>.xml is exactly what the code builds."""
     path = scene_xml_path(preset)
-    assert path.exists(), f"missing {path}: run python -m scenes.world"
-    assert path.read_text() == scene_xml(preset), f"{path.name} is stale: python -m scenes.world"
+    assert path.exists(), f"missing {path}: run python -m cocarry.scenes.world"
+    stale = f"{path.name} is stale: run python -m cocarry.scenes.world"
+    assert path.read_text() == scene_xml(preset), stale
 
 
 def test_unknown_preset_lists_valid_names() -> None:

@@ -1,4 +1,4 @@
-"""The experiment (issue 6): path, subjects, the virtual human's rule, D_AM, one short trial."""
+"""The experiment: path, subjects, the virtual human's rule, D_AM, one short trial."""
 
 from __future__ import annotations
 
@@ -11,21 +11,25 @@ import numpy as np
 import pytest
 
 from cocarry.app.core.commands import SetHandTarget, SetHumanArm, Tare
-from cocarry.app.core.steplog import COLUMN, StepLog
-from cocarry.app.experiment.trial import (
+from cocarry.app.core.steplog import CHANNELS, COLUMN, StepLog
+from cocarry.app.experiment.files import (
     HUMAN_COLUMNS,
-    INTERVAL_KEYS,
     METRIC_KEYS,
     PARAM_KEYS,
     TIMESERIES_COLUMNS,
-    HumanBehaviour,
-    PathPlayer,
-    Trial,
-    VirtualHuman,
-    alignment_dam,
-    make_subject,
     metrics_from_files,
     read_csv,
+)
+from cocarry.app.experiment.player import PathPlayer
+from cocarry.app.experiment.subjects import make_subject
+from cocarry.app.experiment.trial import Trial
+from cocarry.app.experiment.virtual_human import HumanBehaviour, VirtualHuman
+from cocarry.app.paper.metrics import (
+    INTERVAL_KEYS,
+    alignment_dam,
+    moving_alpha_means,
+    step_rows_metrics,
+    step_rows_moving_alpha,
     trial_metrics,
 )
 from cocarry.app.paper.path import (
@@ -191,6 +195,43 @@ def test_trial_metrics_use_the_row_before_the_task_as_start() -> None:
     assert iv[0]["t_end_s"] == pytest.approx(t[19]) == pytest.approx(iv[1]["t_start_s"])
     assert iv[1]["force_mean_n"] == pytest.approx(np.mean(np.arange(20, 30)))
     assert iv[4]["alpha_mean"] == pytest.approx(0.5)
+
+
+def test_moving_alpha_counts_only_rows_where_the_hand_moves() -> None:
+    interval = np.array([0, 1, 1, 1, 2, 2, 3, 4, 5, 5])
+    alpha = np.array([9.0, 0.2, 0.4, 0.9, 0.5, 0.7, 0.3, 0.1, 0.6, 0.8])
+    v_h = np.zeros((10, 3))
+    v_h[[0, 1, 2, 4, 8], 1] = 0.1  # moving rows (row 0 lies outside the task)
+    v_h[9, 0] = 0.05  # at the threshold: not moving
+    means = moving_alpha_means(interval, alpha, v_h, speed_m_s=0.05)
+    assert means[0] == pytest.approx(0.3) and means[1] == pytest.approx(0.5)
+    assert math.isnan(means[2]) and math.isnan(means[3])
+    assert means[4] == pytest.approx(0.6)
+
+
+def test_step_row_metrics_read_the_step_log_columns() -> None:
+    rng = np.random.default_rng(0)
+    n, dt = 40, 0.002
+    rows = rng.normal(size=(n, len(CHANNELS)))
+    rows[:, COLUMN["t"]] = np.arange(1, n + 1) * dt
+    lab = np.repeat([0, 1, 2, 3, 4, 5, 0, 0], 5)
+
+    def cols(name: str) -> np.ndarray:
+        return rows[:, COLUMN[f"{name}_x"] : COLUMN[f"{name}_z"] + 1]
+
+    expected = trial_metrics(
+        rows[:, COLUMN["t"]],
+        lab,
+        rows[:, COLUMN["alpha"]],
+        cols("f"),
+        cols("human_f"),
+        cols("marker_robot"),
+        cols("marker_human"),
+        dt,
+    )
+    assert step_rows_metrics(rows, lab, dt) == expected
+    moving = moving_alpha_means(lab, rows[:, COLUMN["alpha"]], cols("v_h"), 0.05)
+    np.testing.assert_array_equal(step_rows_moving_alpha(rows, lab), moving)
 
 
 # ----------------------------------------------------------------------------------- trial

@@ -1,4 +1,4 @@
-"""The study runner (issue 6): sign test, summary, a 2-subject x 1-rep study on 2 workers."""
+"""The study runner: sign test, summary, a 2-subject x 1-rep study on 2 workers."""
 
 from __future__ import annotations
 
@@ -6,21 +6,27 @@ import csv
 import importlib.util
 import json
 import math
+import os
+import subprocess
+import sys
+import sysconfig
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cocarry.app.experiment.batch import (
-    METRICS,
-    TRIAL_COLUMNS,
+    BATCH_TRIAL_COLUMNS,
+    PACKAGE_FOLDERS,
     Study,
-    sign_test,
-    summarize,
+    copy_package,
     trial_seeds,
 )
-from cocarry.app.experiment.trial import HumanBehaviour
+from cocarry.app.experiment.stats import METRICS, sign_test, summarize
+from cocarry.app.experiment.virtual_human import HumanBehaviour
 from cocarry.app.paper.path import INTERVAL_NAMES
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_sign_test_is_the_exact_binomial_test() -> None:
@@ -46,7 +52,7 @@ def test_each_subject_runs_its_trials_in_a_seeded_random_order() -> None:
 
 
 def _row(controller: str, subject: int, rep: int, value: float) -> dict[str, object]:
-    row: dict[str, object] = {c: value for c in TRIAL_COLUMNS}
+    row: dict[str, object] = {c: value for c in BATCH_TRIAL_COLUMNS}
     row.update(object="partial", controller=controller, subject=subject, rep=rep, valid=1)
     return row
 
@@ -81,7 +87,7 @@ def test_two_subject_study_on_two_workers_writes_every_output(tmp_path: Path) ->
     assert study.run() == 0
     with (out / "trials.csv").open() as f:
         reader = csv.DictReader(f)
-        assert reader.fieldnames == list(TRIAL_COLUMNS)
+        assert reader.fieldnames == list(BATCH_TRIAL_COLUMNS)
         rows = list(reader)
     assert len(rows) == 4
     assert {(r["controller"], r["subject"]) for r in rows} == {
@@ -116,3 +122,34 @@ def test_study_rejects_bad_flags() -> None:
         Study(backend="slurm")
     with pytest.raises(ValueError, match="controllers"):
         Study(controllers=("aci", "aci"))
+
+
+def test_ray_ships_the_package_under_the_cocarry_name(tmp_path: Path) -> None:
+    """What the ray backend ships (``py_modules``) imports as ``cocarry.*`` on its own: here in
+    a Python without site processing (no editable install), only the copy and the dependencies
+    on the path."""
+    package = copy_package(tmp_path)
+    assert package == tmp_path / "cocarry"
+    assert {p.name for p in package.iterdir()} == set(PACKAGE_FOLDERS)
+    assert not list(package.rglob("__pycache__"))
+    source_xml = sorted(p.name for p in (REPO / "scenes").rglob("*.xml"))
+    assert sorted(p.name for p in (package / "scenes").rglob("*.xml")) == source_xml
+    code = (
+        "import importlib.util, cocarry.app.experiment.batch as b; print(b.__file__); "
+        "print(importlib.util.find_spec('app') is None)"
+    )
+    site = sysconfig.get_paths()["purelib"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), site])}
+    done = subprocess.run(
+        [sys.executable, "-S", "-c", code],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    module_file, no_app = done.stdout.split()
+    assert Path(module_file).is_relative_to(package)
+    assert no_app == "True"

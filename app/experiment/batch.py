@@ -1,36 +1,13 @@
 """The paper's study with virtual humans: subjects × controllers × repetitions (× objects).
 
-Each trial is :func:`experiment.trial.run_trial`. As in the paper, every subject performs its
-``controllers × reps`` trials in a randomized order (:func:`trial_seeds`, seeded per
-subject), and a trial's seed is its place in that order: each trial is an independent
-execution (the subject's speed and reaction jitter afresh), as a person never repeats a
-movement exactly. The order itself has no effect (virtual humans do not learn). With
-``paired_seeds`` the seed is the repetition instead, so both controllers meet exactly the
-same execution (common random numbers: a sign test then flags even tiny systematic
-differences). Every object uses the same seeds. Trials run in parallel
-processes (``concurrent.futures.ProcessPoolExecutor`` with ``spawn``, default all cores) or
-on a Ray cluster (``backend="ray"``; Ray is the optional extra ``cocarry[ray]``).
-
-Outputs in ``OUT``:
-
-* ``trials.csv``: one row per trial (:data:`TRIAL_COLUMNS`): the metrics, per-interval
-  alpha, force and duration, the diagnostics (realignments, alpha while the hand moves,
-  session resets) and the subject's parameters;
-* ``summary.json``: per object, metric and interval: mean and standard error over subjects
-  of the per-subject means (the paper averages over participants), and for two controllers
-  the sign test: per subject the difference of the means over the repetitions, ties
-  dropped, ``scipy.stats.binomtest(n_lower, n_lower + n_higher, 0.5)`` two-sided (the
-  paper's sign test on 12 subjects: p < 0.001 needs 12 of 12);
-* ``summary.md``: the same as tables;
-* ``fig5_<object>.png`` (alpha per interval; force per interval per controller with the
-  sign test's stars) and ``fig6_<object>.png`` (completion time, alignment D_AM, effort
-  proxy per controller with stars), shaped like the paper's Fig. 5 and Fig. 6;
-* with ``trial_files``: ``trials/<object>_<controller>_s<k>_r<rep>/`` with each trial's
-  ``metrics.json``, ``timeseries.csv`` and ``human.csv``.
-
-A trial counts as *valid* when the task finished and the session never reset (physics
-divergence); invalid trials stay in ``trials.csv`` (``valid`` = 0) and are left out of the
-summary, which says how many there were.
+Each trial is :func:`~.trial.run_trial`. Every subject performs its ``controllers × reps``
+trials in a seeded random order (:func:`trial_seeds`) and a trial's seed is its place in that
+order (``paired_seeds``: the repetition, so both controllers meet exactly the same execution).
+Trials run in local processes (``spawn``) or on a Ray cluster (the extra ``cocarry[ray]``).
+``OUT`` receives ``trials.csv`` (:data:`BATCH_TRIAL_COLUMNS`), ``summary.json`` and
+``summary.md`` (:mod:`.stats`, :mod:`.report`), the figures and, with ``trial_files``, each
+trial's files. A trial is *valid* when it finished without a session reset; invalid ones stay in
+``trials.csv`` and are left out of the summary. docs/experiment.md has the details.
 """
 
 from __future__ import annotations
@@ -38,45 +15,42 @@ from __future__ import annotations
 import concurrent.futures as cf
 import csv
 import dataclasses
-import json
 import math
 import multiprocessing
 import os
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import binomtest
 
 from ...controllers.aci import CONTROLLER_NAMES
 from ...scenes.objects import PRESET_NAMES
+from ..core.jsonfile import write_json
 from ..paper.path import INTERVAL_NAMES, PathParams
-from .trial import HumanBehaviour, run_trial, write_trial
+from .files import TrialResult, write_trial
+from .report import summary_markdown, write_figures
+from .stats import summarize
+from .trial import run_trial
+from .virtual_human import HumanBehaviour
 
 __all__ = [
     "BACKENDS",
-    "METRICS",
-    "TRIAL_COLUMNS",
+    "BATCH_TRIAL_COLUMNS",
+    "PACKAGE_FOLDERS",
     "Study",
     "TrialSpec",
+    "copy_package",
     "run_spec",
-    "sign_test",
-    "summarize",
     "trial_seeds",
 ]
 
 BACKENDS = ("local", "ray")
 """Where trials run."""
-
-METRICS: tuple[tuple[str, str, str], ...] = (
-    ("completion_time_s", "Completion time", "t_c [s]"),
-    ("alignment_m", "Alignment", "D_AM [m]"),
-    ("effort_proxy_n", "Effort proxy (stands in for EMG)", "mean |f_human| [N]"),
-)
-"""Whole-trial metrics: key, title, axis label."""
 
 _SUBJECT_FIELDS = (
     "stature_m",
@@ -87,7 +61,7 @@ _SUBJECT_FIELDS = (
     "align_tolerance_m",
 )
 
-TRIAL_COLUMNS: tuple[str, ...] = (
+BATCH_TRIAL_COLUMNS: tuple[str, ...] = (
     "object",
     "controller",
     "subject",
@@ -110,7 +84,7 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     *(f"subject_{f}" for f in _SUBJECT_FIELDS),
     "error",
 )
-"""Columns of ``trials.csv``."""
+"""Columns of the batch study's ``trials.csv``, one row per trial."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,11 +128,17 @@ def run_spec(spec: TrialSpec) -> dict[str, Any]:
             population_seed=spec.population_seed,
         )
     except Exception as error:  # a study must survive one broken trial
-        row.update({c: math.nan for c in TRIAL_COLUMNS if c not in row})
+        row.update({c: math.nan for c in BATCH_TRIAL_COLUMNS if c not in row})
         row.update(valid=0, finished=0, error=f"{type(error).__name__}: {error}")
         return row
     if spec.trial_dir is not None:
         write_trial(result, spec.trial_dir)
+    return _result_row(row, result)
+
+
+def _result_row(row: dict[str, Any], result: TrialResult) -> dict[str, Any]:
+    """``row`` (the spec's columns) completed with the trial's metrics, per-interval values,
+    diagnostics and subject parameters."""
     m, x = result.metrics, result.extras
     valid = bool(x["finished"]) and x["resets"] == 0
     row.update(
@@ -196,229 +176,9 @@ def trial_seeds(
     return {pairs[int(i)]: place for place, i in enumerate(order)}
 
 
-# ------------------------------------------------------------------------------ statistics
-def sign_test(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> dict[str, Any]:
-    """Two-sided sign test of paired values ``a`` vs ``b`` (NaN pairs and ties dropped).
-
-    Returns:
-        ``n_lower`` (pairs with a < b), ``n_higher``, ``n_ties`` and ``p`` (scipy's exact
-        binomial test with p = 0.5; 1.0 when no pair differs).
-    """
-    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    d = x[ok] - y[ok]
-    lower, higher = int((d < 0).sum()), int((d > 0).sum())
-    n = lower + higher
-    p = float(binomtest(lower, n, 0.5, alternative="two-sided").pvalue) if n > 0 else 1.0
-    return {"n_lower": lower, "n_higher": higher, "n_ties": int(ok.sum()) - n, "p": p}
-
-
-def _stars(p: float) -> str:
-    if not math.isfinite(p):
-        return ""
-    return "***" if p < 0.001 else "**" if p < 0.01 else "*" if p < 0.05 else "n.s."
-
-
-def _mean_se(values: np.ndarray) -> dict[str, Any]:
-    v = values[np.isfinite(values)]
-    n = len(v)
-    mean = float(v.mean()) if n else math.nan
-    se = float(v.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    return {"mean": mean, "se": se, "n": n}
-
-
-def _per_subject(
-    rows: Sequence[dict[str, Any]], obj: str, controller: str, key: str, subjects: Sequence[int]
-) -> np.ndarray:
-    out = []
-    for k in subjects:
-        vals = [
-            float(r[key])
-            for r in rows
-            if r["object"] == obj and r["controller"] == controller and int(r["subject"]) == k
-        ]
-        vals = [v for v in vals if math.isfinite(v)]
-        out.append(float(np.mean(vals)) if vals else math.nan)
-    return np.array(out)
-
-
-def _compare(
-    rows: Sequence[dict[str, Any]],
-    obj: str,
-    controllers: Sequence[str],
-    key: str,
-    subjects: Sequence[int],
-) -> dict[str, Any]:
-    per = {c: _per_subject(rows, obj, c, key, subjects) for c in controllers}
-    entry: dict[str, Any] = {c: _mean_se(per[c]) for c in controllers}
-    if len(controllers) == 2:
-        a, b = controllers
-        entry["sign_test"] = {"lower": a, "than": b, **sign_test(per[a], per[b])}
-    return entry
-
-
-def summarize(
-    rows: Sequence[dict[str, Any]],
-    objects: Sequence[str],
-    controllers: Sequence[str],
-) -> dict[str, Any]:
-    """Means, standard errors and sign tests of the valid trials (see the module docstring)."""
-    valid = [r for r in rows if int(r.get("valid", 0)) == 1]
-    subjects = sorted({int(r["subject"]) for r in rows})
-    out: dict[str, Any] = {
-        "controllers": list(controllers),
-        "subjects": subjects,
-        "n_trials": len(rows),
-        "n_valid": len(valid),
-        "invalid": [
-            {k: r[k] for k in ("object", "controller", "subject", "rep", "error")}
-            for r in rows
-            if int(r.get("valid", 0)) != 1
-        ],
-        "objects": {},
-    }
-    for obj in objects:
-        o: dict[str, Any] = {
-            key: _compare(valid, obj, controllers, key, subjects) for key, _, _ in METRICS
-        }
-        o["intervals"] = {
-            name: {
-                "alpha": _compare(valid, obj, controllers, f"alpha_{name}", subjects),
-                "alpha_moving": _compare(valid, obj, controllers, f"alpha_moving_{name}", subjects),
-                "force_n": _compare(valid, obj, controllers, f"force_{name}_n", subjects),
-                "duration_s": _compare(valid, obj, controllers, f"duration_{name}_s", subjects),
-            }
-            for name in INTERVAL_NAMES
-        }
-        o["realignments"] = _compare(valid, obj, controllers, "realignments", subjects)
-        o["align_timeouts"] = _compare(valid, obj, controllers, "align_timeouts", subjects)
-        out["objects"][obj] = o
-    return out
-
-
-def _fmt(entry: dict[str, Any], digits: int) -> str:
-    m, se = entry["mean"], entry["se"]
-    if not math.isfinite(m):
-        return "-"
-    return f"{m:.{digits}f} ± {se:.{digits}f}" if math.isfinite(se) else f"{m:.{digits}f}"
-
-
-def _p_text(entry: dict[str, Any]) -> str:
-    st = entry.get("sign_test")
-    if st is None:
-        return "-"
-    return f"{st['p']:.2g} {_stars(st['p'])} ({st['n_lower']}/{st['n_lower'] + st['n_higher']})"
-
-
-def summary_markdown(summary: dict[str, Any]) -> str:
-    """The summary as Markdown tables (mean ± SE over subjects; sign-test p and stars)."""
-    ctrls = summary["controllers"]
-    lines = [
-        f"{summary['n_valid']} valid of {summary['n_trials']} trials, "
-        f"{len(summary['subjects'])} subjects.",
-        "",
-    ]
-    p_head = f"p ({ctrls[0]} < {ctrls[1]}: n lower / n)" if len(ctrls) == 2 else "p"
-    for obj, o in summary["objects"].items():
-        lines += [f"## {obj}", ""]
-        head = ["interval"]
-        for c in ctrls:
-            head += [f"alpha {c}", f"alpha moving {c}"]
-        head += [f"|F_H| {c} [N]" for c in ctrls] + [f"|F_H| {p_head}"]
-        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for name, iv in o["intervals"].items():
-            cells = [name]
-            for c in ctrls:
-                cells += [_fmt(iv["alpha"][c], 2), _fmt(iv["alpha_moving"][c], 2)]
-            cells += [_fmt(iv["force_n"][c], 2) for c in ctrls] + [_p_text(iv["force_n"])]
-            lines.append("| " + " | ".join(cells) + " |")
-        lines += ["", "| metric | " + " | ".join(ctrls) + f" | {p_head} |"]
-        lines.append("|" + "---|" * (len(ctrls) + 2))
-        for key, title, _ in (*METRICS, ("realignments", "Realignments", "")):
-            digits = 3 if key == "alignment_m" else 2
-            cells = [f"{title} ({key})"] + [_fmt(o[key][c], digits) for c in ctrls]
-            lines.append("| " + " | ".join([*cells, _p_text(o[key])]) + " |")
-        lines.append("")
-    return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------------- figures
-def _bar_stars(ax: Any, x: float, top: float, p: float) -> None:
-    text = _stars(p)
-    if text:
-        ax.text(x, top, text, ha="center", va="bottom", fontsize=9)
-
-
-def write_figures(summary: dict[str, Any], out: Path) -> list[Path]:
-    """``fig5_<object>.png`` and ``fig6_<object>.png`` for every object (matplotlib, Agg)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ctrls = summary["controllers"]
-    colours = {"aci": "#2b7bba", "admittance": "#d95f02"}
-    paths = []
-    x = np.arange(len(INTERVAL_NAMES))
-    for obj, o in summary["objects"].items():
-        ivs = [o["intervals"][n] for n in INTERVAL_NAMES]
-        fig, (ax_a, ax_f) = plt.subplots(1, 2, figsize=(10, 3.8))
-        a_ctrl = "aci" if "aci" in ctrls else ctrls[0]
-        a_mean = [iv["alpha"][a_ctrl]["mean"] for iv in ivs]
-        a_se = [iv["alpha"][a_ctrl]["se"] for iv in ivs]
-        ax_a.bar(x, a_mean, yerr=np.nan_to_num(a_se), color=colours.get(a_ctrl, "grey"),
-                 capsize=3)  # fmt: skip
-        ax_a.set_xticks(x, [f"{i + 1}\n{n}" for i, n in enumerate(INTERVAL_NAMES)])
-        ax_a.set_ylim(0, 1.05)
-        ax_a.set_ylabel("alpha [-]")
-        ax_a.set_title(f"(a) adaptive index alpha ({a_ctrl}, {obj})")
-        width = 0.8 / len(ctrls)
-        for j, c in enumerate(ctrls):
-            means = [iv["force_n"][c]["mean"] for iv in ivs]
-            ses = np.nan_to_num([iv["force_n"][c]["se"] for iv in ivs])
-            ax_f.bar(x + (j - (len(ctrls) - 1) / 2) * width, means, width, yerr=ses,
-                     label=c, color=colours.get(c), capsize=3)  # fmt: skip
-        if len(ctrls) == 2:
-            for i, iv in enumerate(ivs):
-                top = max(
-                    iv["force_n"][c]["mean"] + np.nan_to_num(iv["force_n"][c]["se"]) for c in ctrls
-                )
-                _bar_stars(ax_f, float(x[i]), float(np.nan_to_num(top)) * 1.03,
-                           iv["force_n"]["sign_test"]["p"])  # fmt: skip
-        ax_f.set_xticks(x, [f"{i + 1}\n{n}" for i, n in enumerate(INTERVAL_NAMES)])
-        ax_f.set_ylabel("mean |F_H| [N]")
-        ax_f.set_title("(b) force amplitude at the end-effector")
-        ax_f.set_ylim(0, ax_f.get_ylim()[1] * 1.2)
-        ax_f.legend(frameon=False, loc="upper left", ncols=len(ctrls))
-        fig.tight_layout()
-        p5 = out / f"fig5_{obj}.png"
-        fig.savefig(p5, dpi=120)
-        plt.close(fig)
-
-        fig, axes = plt.subplots(1, len(METRICS), figsize=(10, 3.5))
-        for ax, (key, title, label) in zip(axes, METRICS, strict=True):
-            means = [o[key][c]["mean"] for c in ctrls]
-            ses = np.nan_to_num([o[key][c]["se"] for c in ctrls])
-            ax.bar(range(len(ctrls)), means, yerr=ses, capsize=4,
-                   color=[colours.get(c, "grey") for c in ctrls])  # fmt: skip
-            ax.set_xticks(range(len(ctrls)), ctrls)
-            ax.set_title(title, fontsize=10)
-            ax.set_ylabel(label)
-            if len(ctrls) == 2:
-                top = float(np.nan_to_num(max(m + s for m, s in zip(means, ses, strict=True))))
-                _bar_stars(ax, 0.5, top * 1.03, o[key]["sign_test"]["p"])
-                ax.set_ylim(0, top * 1.18 if top > 0 else 1)
-        fig.suptitle(f"Performance metrics ({obj}; mean ± SE over subjects)", fontsize=10)
-        fig.tight_layout()
-        p6 = out / f"fig6_{obj}.png"
-        fig.savefig(p6, dpi=120)
-        plt.close(fig)
-        paths += [p5, p6]
-    return paths
-
-
 # ---------------------------------------------------------------------------------- runner
 def _progress(done: int, total: int, row: dict[str, Any], t0: float) -> None:
+    """Print one progress line for a finished trial: its metrics, elapsed time and ETA."""
     elapsed = time.perf_counter() - t0
     eta = elapsed / done * (total - done) if done else math.nan
     if row.get("error"):
@@ -438,6 +198,7 @@ def _progress(done: int, total: int, row: dict[str, Any], t0: float) -> None:
 def _run_local(
     specs: Sequence[TrialSpec], workers: int, report: Callable[[dict[str, Any]], None]
 ) -> list[dict[str, Any]]:
+    """Run the trials here (``workers`` == 1) or in ``workers`` spawned processes."""
     rows: list[dict[str, Any]] = []
     if workers == 1:
         for spec in specs:
@@ -453,45 +214,64 @@ def _run_local(
     return rows
 
 
+PACKAGE_FOLDERS: tuple[str, ...] = ("app", "controllers", "scenes", "static")
+"""The folders of the ``cocarry`` package (``cocarry.app`` is ``app/``, ...)."""
+
+
+def copy_package(dest: Path) -> Path:
+    """Copy the ``cocarry`` package this process runs into ``dest/cocarry`` (for Ray workers).
+
+    The folders come from where this module lives (the checkout of an editable install, or
+    ``site-packages/cocarry``); Ray ships a folder under its own name, so workers import
+    ``cocarry.app...`` as here.
+
+    Returns:
+        The package folder ``dest/cocarry``.
+    """
+    root = Path(__file__).resolve().parents[2]
+    package = Path(dest) / "cocarry"
+    for name in PACKAGE_FOLDERS:
+        shutil.copytree(
+            root / name, package / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc")
+        )
+    return package
+
+
 def _run_ray(
     specs: Sequence[TrialSpec], address: str | None, report: Callable[[dict[str, Any]], None]
 ) -> list[dict[str, Any]]:
+    """Run the trials as Ray tasks, shipping this ``cocarry`` package to the workers.
+
+    Raises:
+        RuntimeError: Ray is not installed (it is the optional extra ``cocarry[ray]``).
+    """
     try:
         import ray  # type: ignore[import-not-found]
     except ImportError as error:
         raise RuntimeError(
             f"the ray backend needs Ray, the optional extra: pip install 'cocarry[ray]' ({error})"
         ) from error
-    root = Path(__file__).resolve().parent.parent
-    modules = [str(root / name) for name in ("app", "controllers", "scenes")]
-    ray.init(address=address, runtime_env={"py_modules": modules}, ignore_reinit_error=True)
-    remote = ray.remote(run_spec)
-    pending = [remote.remote(s) for s in specs]
     rows: list[dict[str, Any]] = []
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        for ref in done:
-            rows.append(ray.get(ref))
-            report(rows[-1])
+    with tempfile.TemporaryDirectory(prefix="cocarry-ray-") as tmp:
+        modules = [str(copy_package(Path(tmp)))]
+        ray.init(address=address, runtime_env={"py_modules": modules}, ignore_reinit_error=True)
+        remote = ray.remote(run_spec)
+        pending = [remote.remote(s) for s in specs]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                rows.append(ray.get(ref))
+                report(rows[-1])
     return rows
 
 
 def _write_trials_csv(rows: Iterable[dict[str, Any]], path: Path) -> None:
+    """Write ``trials.csv``: exactly :data:`BATCH_TRIAL_COLUMNS`, missing values empty."""
     with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(TRIAL_COLUMNS), extrasaction="ignore")
+        writer = csv.DictWriter(f, fieldnames=list(BATCH_TRIAL_COLUMNS), extrasaction="ignore")
         writer.writeheader()
         for r in rows:
-            writer.writerow({c: r.get(c, "") for c in TRIAL_COLUMNS})
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
+            writer.writerow({c: r.get(c, "") for c in BATCH_TRIAL_COLUMNS})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -578,44 +358,56 @@ class Study:
         specs = self.specs()
         workers = self.workers or os.cpu_count() or 1
         t0 = time.perf_counter()
+        where = f"{workers} local processes" if self.backend == "local" else "ray"
+        print(f"cocarry study: {len(specs)} trials on {where}", file=sys.stderr, flush=True)
+        try:
+            rows = self._run_specs(specs, workers, t0)
+        except RuntimeError as error:
+            print(f"cocarry study: {error}", file=sys.stderr)
+            return 2
+        wall = time.perf_counter() - t0
+        _sort_as_specs(rows, specs)
+        _write_trials_csv(rows, out / "trials.csv")
+        summary = summarize(rows, self.objects, self.controllers)
+        summary.update(self._settings(wall, workers))
+        write_json(out / "summary.json", summary)
+        text = summary_markdown(summary) + f"\nWall time {wall / 60:.1f} min ({where}).\n"
+        (out / "summary.md").write_text(text)
+        write_figures(summary, out)
+        print(text)
+        return 0 if summary["n_valid"] == summary["n_trials"] else 1
+
+    def _run_specs(self, specs: list[TrialSpec], workers: int, t0: float) -> list[dict[str, Any]]:
+        """Every trial's row, in the order they finish, on the chosen backend (with progress)."""
         done = [0]
 
         def report(row: dict[str, Any]) -> None:
             done[0] += 1
             _progress(done[0], len(specs), row, t0)
 
-        where = f"{workers} local processes" if self.backend == "local" else "ray"
-        print(f"cocarry study: {len(specs)} trials on {where}", file=sys.stderr, flush=True)
-        try:
-            if self.backend == "ray":
-                rows = _run_ray(specs, self.address, report)
-            else:
-                rows = _run_local(specs, min(workers, len(specs)), report)
-        except RuntimeError as error:
-            print(f"cocarry study: {error}", file=sys.stderr)
-            return 2
-        wall = time.perf_counter() - t0
-        order = {s.label: i for i, s in enumerate(specs)}
-        rows.sort(
-            key=lambda r: order.get(
-                f"{r['object']}_{r['controller']}_s{int(r['subject']):02d}_r{int(r['rep'])}", 0
-            )
+        if self.backend == "ray":
+            return _run_ray(specs, self.address, report)
+        return _run_local(specs, min(workers, len(specs)), report)
+
+    def _settings(self, wall_s: float, workers: int) -> dict[str, Any]:
+        """What ``summary.json`` records of the run besides the statistics."""
+        return {
+            "wall_s": wall_s,
+            "workers": workers if self.backend == "local" else None,
+            "backend": self.backend,
+            "reps": self.reps,
+            "path": dataclasses.asdict(self.path.scaled(self.scale)),
+            "behaviour": dataclasses.asdict(self.behaviour),
+            "population_seed": self.population_seed,
+            "paired_seeds": self.paired_seeds,
+        }
+
+
+def _sort_as_specs(rows: list[dict[str, Any]], specs: Sequence[TrialSpec]) -> None:
+    """Sort ``rows`` in place into the order of ``specs`` (rep-major)."""
+    order = {s.label: i for i, s in enumerate(specs)}
+    rows.sort(
+        key=lambda r: order.get(
+            f"{r['object']}_{r['controller']}_s{int(r['subject']):02d}_r{int(r['rep'])}", 0
         )
-        _write_trials_csv(rows, out / "trials.csv")
-        summary = summarize(rows, self.objects, self.controllers)
-        summary.update(
-            wall_s=wall,
-            workers=workers if self.backend == "local" else None,
-            backend=self.backend,
-            reps=self.reps,
-            path=dataclasses.asdict(self.path.scaled(self.scale)),
-            behaviour=dataclasses.asdict(self.behaviour),
-            population_seed=self.population_seed,
-            paired_seeds=self.paired_seeds,
-        )
-        (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
-        text = summary_markdown(summary) + f"\nWall time {wall / 60:.1f} min ({where}).\n"
-        (out / "summary.md").write_text(text)
-        write_figures(summary, out)
-        print(text)
-        return 0 if summary["n_valid"] == summary["n_trials"] else 1
+    )

@@ -1,0 +1,207 @@
+"""The paper's metrics (sec. V) as pure functions of per-step arrays.
+
+Row ``i`` stands for the control step that ended at ``t_i``, i.e. the span ``(t_i - dt, t_i]``.
+Interval ``k`` (1..5) is the set of rows labelled ``k``; rows before ``t_s`` and after ``t_e``
+are labelled 0. :func:`trial_metrics` gives the completion time, the alignment D_AM (eq. 7,
+:func:`alignment_dam`), the effort proxy (stands in for the paper's EMG) and the per-interval
+means (:func:`interval_means`); :func:`moving_alpha_means` is a diagnostic. The ``step_rows_*``
+functions apply them to step-log rows (:data:`cocarry.app.core.steplog.CHANNELS`).
+docs/experiment.md explains each metric.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..core.steplog import COLUMN
+from .path import INTERVAL_NAMES
+
+__all__ = [
+    "INTERVAL_KEYS",
+    "alignment_dam",
+    "interval_means",
+    "moving_alpha_means",
+    "step_rows_metrics",
+    "step_rows_moving_alpha",
+    "trial_metrics",
+]
+
+INTERVAL_KEYS: tuple[str, ...] = ("name", "t_start_s", "t_end_s", "alpha_mean", "force_mean_n")
+"""Keys of each per-interval entry (:func:`interval_means`, ``metrics.json["intervals"]``)."""
+
+_C = COLUMN
+_MARKER_ROBOT = slice(_C["marker_robot_x"], _C["marker_robot_z"] + 1)
+_MARKER_HUMAN = slice(_C["marker_human_x"], _C["marker_human_z"] + 1)
+
+
+def alignment_dam(
+    marker_robot: np.ndarray,
+    marker_human: np.ndarray,
+    start_robot: np.ndarray,
+    start_human: np.ndarray,
+) -> float:
+    r"""Alignment D_AM (eq. 7) over uniformly sampled rows [m].
+
+    .. math:: D_{AM} = \frac{1}{t_e - t_s}\int_{t_s}^{t_e}
+              \|r_{crm} - r_{chm} - (r_{srm} - r_{shm})\|\,dt
+
+    with the integral as a sum over the rows, each held over one step (so ``D_AM`` is the
+    mean of the norm over the rows of ``(t_s, t_e]``).
+
+    Args:
+        marker_robot: Robot marker ``r_crm`` per row [m], Shape (n, 3), n >= 1.
+        marker_human: Human marker ``r_chm`` per row [m], Shape (n, 3).
+        start_robot: ``r_srm`` at ``t_s`` [m], Shape (3,).
+        start_human: ``r_shm`` at ``t_s`` [m], Shape (3,).
+    """
+    rm = np.asarray(marker_robot, dtype=float)
+    hm = np.asarray(marker_human, dtype=float)
+    if rm.ndim != 2 or rm.shape[1] != 3 or rm.shape != hm.shape or len(rm) == 0:
+        raise ValueError(f"markers must be Shape (n >= 1, 3) each, got {rm.shape}, {hm.shape}")
+    d = rm - hm - (np.asarray(start_robot, float) - np.asarray(start_human, float))
+    return float(np.linalg.norm(d, axis=1).mean())
+
+
+def interval_means(
+    t: np.ndarray, interval: np.ndarray, alpha: np.ndarray, f_h: np.ndarray, dt: float
+) -> list[dict[str, Any]]:
+    """Start, end, mean alpha and mean ``|F_H|`` of each of the five intervals.
+
+    Args:
+        t: Time at the end of each step [s], Shape (n,).
+        interval: Interval label per row (0 outside the task, 1..5), Shape (n,).
+        alpha: Weight of v_h the controller used [-], Shape (n,).
+        f_h: ``F_H`` that entered the admittance [N], Shape (n, 3).
+        dt: Control period [s].
+
+    Returns:
+        One dict per interval with :data:`INTERVAL_KEYS`: ``t_start_s = t_first - dt``,
+        ``t_end_s = t_last`` [s], ``alpha_mean``, ``force_mean_n`` [N]; NaN for an empty one.
+    """
+    lab = np.asarray(interval).astype(int)
+    f_norm = np.linalg.norm(f_h, axis=1)
+    out: list[dict[str, Any]] = []
+    for k, name in enumerate(INTERVAL_NAMES, start=1):
+        idx = np.flatnonzero(lab == k)
+        if len(idx) == 0:
+            out.append(
+                {
+                    "name": name,
+                    "t_start_s": math.nan,
+                    "t_end_s": math.nan,
+                    "alpha_mean": math.nan,
+                    "force_mean_n": math.nan,
+                }
+            )
+            continue
+        out.append(
+            {
+                "name": name,
+                "t_start_s": float(t[idx[0]] - dt),
+                "t_end_s": float(t[idx[-1]]),
+                "alpha_mean": float(alpha[idx].mean()),
+                "force_mean_n": float(f_norm[idx].mean()),
+            }
+        )
+    return out
+
+
+def trial_metrics(
+    t: np.ndarray,
+    interval: np.ndarray,
+    alpha: np.ndarray,
+    f_h: np.ndarray,
+    human_f: np.ndarray,
+    marker_robot: np.ndarray,
+    marker_human: np.ndarray,
+    dt: float,
+) -> dict[str, Any]:
+    """Completion time, D_AM, effort proxy and the per-interval means from per-step rows.
+
+    The start markers ``r_s`` are those of the row before the first task row (the state at
+    ``t_s``), or of the first row when the task starts at once.
+
+    Args:
+        t: Time at the end of each step [s], Shape (n,).
+        interval: Interval label per row (0 before/after, 1..5), Shape (n,).
+        alpha: Weight of v_h used, Shape (n,).
+        f_h: ``F_H`` that entered the admittance [N], Shape (n, 3).
+        human_f: Force of the human arm on the hand [N], Shape (n, 3).
+        marker_robot: Robot marker [m], Shape (n, 3).
+        marker_human: Human marker [m], Shape (n, 3).
+        dt: Control period [s].
+
+    Returns:
+        ``completion_time_s`` (task rows times ``dt``) [s], ``alignment_m`` [m],
+        ``effort_proxy_n`` (mean ``|human_f|`` over the task) [N] and ``intervals``
+        (:func:`interval_means`).
+
+    Raises:
+        ValueError: No row belongs to an interval.
+    """
+    lab = np.asarray(interval).astype(int)
+    task = np.flatnonzero(lab > 0)
+    if len(task) == 0:
+        raise ValueError("no row belongs to an interval (the task never started)")
+    first = int(task[0])
+    s = first - 1 if first > 0 else first
+    alignment = alignment_dam(
+        marker_robot[task], marker_human[task], marker_robot[s], marker_human[s]
+    )
+    effort = float(np.linalg.norm(human_f[task], axis=1).mean())
+    return {
+        "completion_time_s": float(len(task) * dt),
+        "alignment_m": alignment,
+        "effort_proxy_n": effort,
+        "intervals": interval_means(t, lab, alpha, f_h, dt),
+    }
+
+
+def moving_alpha_means(
+    interval: np.ndarray, alpha: np.ndarray, v_h: np.ndarray, speed_m_s: float = 0.05
+) -> list[float]:
+    """Mean alpha of each interval over the rows where the hand moves faster than
+    ``speed_m_s`` (what the ACI does while the human moves, not while it waits).
+
+    Args:
+        interval: Interval label per row, Shape (n,).
+        alpha: Weight of v_h used, Shape (n,).
+        v_h: Hand velocity estimate [m/s], Shape (n, 3).
+        speed_m_s: Speed threshold [m/s].
+
+    Returns:
+        Five means, NaN for an interval without such a row.
+    """
+    lab = np.asarray(interval)
+    speed = np.linalg.norm(v_h, axis=1)
+    out = []
+    for k in range(1, len(INTERVAL_NAMES) + 1):
+        sel = (lab == k) & (speed > speed_m_s)
+        out.append(float(alpha[sel].mean()) if sel.any() else math.nan)
+    return out
+
+
+def step_rows_metrics(rows: np.ndarray, interval: np.ndarray, dt: float) -> dict[str, Any]:
+    """:func:`trial_metrics` of step-log rows, Shape (n, len(CHANNELS)), labelled ``interval``."""
+    return trial_metrics(
+        rows[:, _C["t"]],
+        interval,
+        rows[:, _C["alpha"]],
+        rows[:, _C["f_x"] : _C["f_z"] + 1],
+        rows[:, _C["human_f_x"] : _C["human_f_z"] + 1],
+        rows[:, _MARKER_ROBOT],
+        rows[:, _MARKER_HUMAN],
+        dt,
+    )
+
+
+def step_rows_moving_alpha(
+    rows: np.ndarray, interval: np.ndarray, speed_m_s: float = 0.05
+) -> list[float]:
+    """:func:`moving_alpha_means` of step-log rows, Shape (n, len(CHANNELS))."""
+    return moving_alpha_means(
+        interval, rows[:, _C["alpha"]], rows[:, _C["v_h_x"] : _C["v_h_z"] + 1], speed_m_s
+    )

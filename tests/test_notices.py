@@ -9,39 +9,31 @@ import dataclasses
 import io
 import itertools
 import re
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import viser
+from conftest import FastParams, Rig, new_notices
 from rerun.chunk import RrdReader
 
 from cocarry.app.core import commands as cmd
-from cocarry.app.core.session import CHANGE_NOTICE_WINDOW_S, Session, SessionParams
+from cocarry.app.core.net import free_port
+from cocarry.app.core.notices import CHANGE_NOTICE_WINDOW_S
+from cocarry.app.core.session import Session
 from cocarry.app.telemetry import blueprint as bp
-from cocarry.app.tools.screenshot import free_port
-from cocarry.app.web.panel import DemoUI
+from cocarry.app.tools.wsclient import wait_until
+from cocarry.app.web.demo import RunningDemo
 from cocarry.scenes.objects import OBJECT_PRESETS
 
 _ARROW = "\u2192"
 
 
-def _params(**kw: Any) -> SessionParams:
-    return SessionParams(settle_s=0.5, tare_average_s=0.1, **kw)
-
-
 @pytest.fixture(scope="module")
-def session() -> Session:
-    return Session(_params())
-
-
-def _new(session: Session, count_before: int) -> list[str]:
-    """Notices since ``notice_count`` was ``count_before`` (all kept ones if more)."""
-    snap = session.latest()
-    fresh = snap.notice_count - count_before
-    return list(snap.notices[-fresh:]) if fresh > 0 else []
+def session(fast_params: FastParams) -> Session:
+    return Session(fast_params())
 
 
 def _quiet(session: Session) -> None:
@@ -70,17 +62,17 @@ CHANGES = [
     ("command", "text"), CHANGES, ids=[t.split(" ")[1] + t.split(" ")[2] for _, t in CHANGES]
 )
 def test_a_change_gives_one_notice_with_old_and_new_values_and_units(
-    command: cmd.Command, text: str
+    command: cmd.Command, text: str, fast_params: FastParams
 ) -> None:
-    s = Session(_params())
+    s = Session(fast_params())
     s.run(0.05)
     n0 = s.notice_count
     s.submit(command)
     s.step()
-    assert _new(s, n0) == [text]
+    assert new_notices(s, n0) == [text]
     t0 = s.latest().t_s
     _quiet(s)  # nothing more comes later (the change was noticed once)
-    assert _new(s, n0) == [text]
+    assert new_notices(s, n0) == [text]
     assert s.latest().t_s > t0 + CHANGE_NOTICE_WINDOW_S
 
 
@@ -96,7 +88,7 @@ def test_the_same_value_again_and_an_unchanged_field_say_nothing(session: Sessio
     session.submit(cmd.SetAdmittance(m0 + 1.0, d0))
     session.step()
     _quiet(session)
-    assert _new(session, n0) == [f"admittance: M {m0:g} {_ARROW} {m0 + 1.0:g} kg"]
+    assert new_notices(session, n0) == [f"admittance: M {m0:g} {_ARROW} {m0 + 1.0:g} kg"]
 
 
 def test_a_slider_drag_of_50_updates_gives_few_notices_and_ends_on_the_final_value(
@@ -113,7 +105,7 @@ def test_a_slider_drag_of_50_updates_gives_few_notices_and_ends_on_the_final_val
         session.step()
     assert session.step_count == step0 + 50
     _quiet(session)
-    notices = [n for n in _new(session, n0) if n.startswith("admittance: M")]
+    notices = [n for n in new_notices(session, n0) if n.startswith("admittance: M")]
     assert 1 <= len(notices) <= 3, notices
     assert notices[0] == f"admittance: M {m0:g} {_ARROW} {values[0]:g} kg"
     assert notices[-1].endswith(f"{_ARROW} {values[-1]:g} kg"), notices
@@ -134,7 +126,7 @@ def test_a_long_drag_gives_at_most_one_notice_per_window(session: Session) -> No
         session.submit(cmd.SetTrackingGain(k0, 0.1))
         session.run(0.02)
     _quiet(session)
-    notices = [n for n in _new(session, n0) if n.startswith("tracking: K translation")]
+    notices = [n for n in new_notices(session, n0) if n.startswith("tracking: K translation")]
     assert 2 <= len(notices) <= 2.0 / CHANGE_NOTICE_WINDOW_S + 2, notices
     pairs = [re.fullmatch(rf"tracking: K translation (\S+) {_ARROW} (\S+) 1/s", n) for n in notices]
     assert all(pairs), notices
@@ -155,14 +147,14 @@ def test_a_drag_back_to_where_it_started_ends_without_a_stale_notice(session: Se
         session.submit(cmd.SetMocap(rate))
         session.step()
     _quiet(session)
-    assert [n for n in _new(session, n0) if n.startswith("MoCap")] == [
+    assert [n for n in new_notices(session, n0) if n.startswith("MoCap")] == [
         f"MoCap: rate 60 {_ARROW} 90 Hz"
     ]
     for rate in (75.0, 60.0):
         session.submit(cmd.SetMocap(rate))
         session.step()
     _quiet(session)
-    assert [n for n in _new(session, n0) if n.startswith("MoCap")][1:] == [
+    assert [n for n in new_notices(session, n0) if n.startswith("MoCap")][1:] == [
         f"MoCap: rate 90 {_ARROW} 75 Hz",
         f"MoCap: rate 75 {_ARROW} 60 Hz",
     ]
@@ -181,7 +173,7 @@ def test_changes_while_paused_are_noticed_and_the_last_value_arrives(session: Se
         session.step()
     for _ in range(round(CHANGE_NOTICE_WINDOW_S / session.control_dt_s) + 1):
         session.step()
-    notices = [n for n in _new(session, n0) if n.startswith("human arm")]
+    notices = [n for n in new_notices(session, n0) if n.startswith("human arm")]
     assert notices[-1].endswith(f"{_ARROW} 700 N/m") and len(notices) == 2, notices
     assert session.latest().t_s == t_paused
     session.submit(cmd.SetPaused(False))
@@ -197,9 +189,9 @@ def test_flush_notices_says_a_waiting_change_now(session: Session) -> None:
     session.step()
     session.submit(cmd.SetReference(0.35, 1e-4))
     session.step()
-    assert len(_new(session, n0)) == 1
+    assert len(new_notices(session, n0)) == 1
     session.flush_notices()
-    assert _new(session, n0)[-1] == f"reference: W_l 0.3 {_ARROW} 0.35 s"
+    assert new_notices(session, n0)[-1] == f"reference: W_l 0.3 {_ARROW} 0.35 s"
     session.submit(cmd.SetReference(0.25, 1e-4))
     _quiet(session)
 
@@ -211,16 +203,17 @@ def test_rejected_values_give_no_change_notice(session: Session) -> None:
                 cmd.NoteChange("speed", 1.0, float("nan"))):  # fmt: skip
         session.submit(bad)
     session.step()
-    notices = _new(session, n0)
+    notices = new_notices(session, n0)
     assert len(notices) == 4 and all(n.startswith("rejected ") for n in notices), notices
 
 
-def test_notices_reach_the_rerun_event_log(tmp_path: Path) -> None:
+def test_notices_reach_the_rerun_event_log(tmp_path: Path, fast_params: FastParams) -> None:
     """Through app.telemetry (notices -> TextLog events): the first change and the final value
     of a drag are in the recording."""
-    from cocarry.app.telemetry.stream import Telemetry, TelemetryParams
+    from cocarry.app.telemetry.params import TelemetryParams
+    from cocarry.app.telemetry.stream import Telemetry
 
-    s = Session(_params())
+    s = Session(fast_params())
     tel = Telemetry(s, TelemetryParams())
     path = tel.start_recording(path=tmp_path / "run.rrd")
     try:
@@ -254,11 +247,11 @@ def test_set_object_takes_object_params_and_names_it(session: Session) -> None:
     session.run(0.05)
     snap = session.latest()
     assert session.world.object_params.n_segments == 40 and snap.model_version > version
-    assert "object: rope (40 segments, 1.1 m, 0.25 kg)" in _new(session, n0)
+    assert "object: rope (40 segments, 1.1 m, 0.25 kg)" in new_notices(session, n0)
     n0 = session.notice_count
     session.submit(cmd.SetObject("partial"))
     session.run(1.0)
-    assert "object: partial" in _new(session, n0)
+    assert "object: partial" in new_notices(session, n0)
     assert session.world.object_params == OBJECT_PRESETS["partial"]
 
 
@@ -277,7 +270,9 @@ def test_set_object_rejects_other_values_listing_the_presets(
     n0 = session.notice_count
     session.submit(cmd.SetObject(preset))
     session.step()
-    assert any(n.startswith("rejected SetObject: ") and message in n for n in _new(session, n0))
+    assert any(
+        n.startswith("rejected SetObject: ") and message in n for n in new_notices(session, n0)
+    )
     assert session.latest().object_name == name
     with pytest.raises((ValueError, TypeError), match="rigid, partial, rope"):
         cmd.SetObject(preset).object_params()
@@ -309,42 +304,21 @@ def test_a_non_loopback_host_warns_once(
     assert out.getvalue().count("WARNING") == 1
 
 
-@pytest.fixture
-def demo() -> Iterator[Any]:
-    from cocarry.app.web.demo import start_demo
-
-    d = start_demo(host="127.0.0.1", port=free_port(), params=_params(object="rigid"))
-    try:
-        yield d
-    finally:
-        d.stop()
-
-
-def test_the_speed_selector_gives_a_notice(demo: Any) -> None:
-    import time
-
+def test_the_speed_selector_gives_a_notice(demo: RunningDemo) -> None:
     n0 = demo.session.latest().notice_count
     demo.ui.speed_dropdown.value = "0.5\u00d7"  # fires the panel's callback, as a browser does
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline:
-        if f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7" in _new(demo.session, n0):
-            break
-        time.sleep(0.05)
-    assert f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7" in _new(demo.session, n0)
+    text = f"simulation: speed 1\u00d7 {_ARROW} 0.5\u00d7"
+    wait_until(lambda: text in new_notices(demo.session, n0), what=f"the notice {text!r}")
     assert demo.runner.speed == 0.5
 
 
-def test_demo_ui_keeps_its_folder_handles() -> None:
-    s = Session(_params(object="rigid"))
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    try:
-        ui = DemoUI(server, s)
-        assert list(ui.folders) == [
-            "Object & controller", "Simulation", "Admittance", "Reference generator",
-            "Whole-body tracking", "Human", "Live charts (last 10 s)", "Help",
-        ]  # fmt: skip
-        assert all(isinstance(f, viser.GuiFolderHandle) for f in ui.folders.values())
-        assert ui.folders["Admittance"].label == "Admittance"
-        ui.close()
-    finally:
-        server.stop()
+def test_demo_ui_keeps_its_folder_handles(
+    make_rig: Callable[..., Rig], fast_params: FastParams
+) -> None:
+    ui = make_rig(fast_params(object="rigid")).ui
+    assert list(ui.folders) == [
+        "Object & controller", "Simulation", "Admittance", "Reference generator",
+        "Whole-body tracking", "Human", "Live charts (last 10 s)", "Help",
+    ]  # fmt: skip
+    assert all(isinstance(f, viser.GuiFolderHandle) for f in ui.folders.values())
+    assert ui.folders["Admittance"].label == "Admittance"

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal, Union
 import tyro
 
 from .core.session import SessionParams
-from .study.mode import StudyModeParams
+from .study.protocol import StudyModeParams
 
 __all__ = ["Demo", "main"]
 
@@ -71,7 +71,7 @@ class Demo:
             )
         telemetry = None
         if self.rerun != "off" or self.record is not None:
-            from .telemetry.stream import TelemetryParams
+            from .telemetry.params import TelemetryParams
 
             telemetry = TelemetryParams(
                 live=self.rerun,
@@ -120,9 +120,9 @@ def _commands() -> dict[str, Any]:
     for sub, module, name in (
         ("trial", "cocarry.app.experiment.trial", "Trial"),
         ("study", "cocarry.app.experiment.batch", "Study"),
-        ("study-report", "cocarry.app.study.mode", "StudyReport"),
-        ("bench", "cocarry.app.tools.bench", "Bench"),
-        ("soak", "cocarry.app.tools.soak", "Soak"),
+        ("study-report", "cocarry.app.study.report", "StudyReport"),
+        ("bench", "cocarry.app.tools.bench.command", "Bench"),
+        ("soak", "cocarry.app.tools.soak.command", "Soak"),
     ):
         cls = _optional(module, name)
         commands[sub] = _not_yet(sub) if cls is None else cls

@@ -1,4 +1,4 @@
-"""Rerun telemetry (issue 5): recordings read back, switches, signals, loopback viewer, errors."""
+"""Rerun telemetry: recordings read back, switches, signals, loopback viewer, errors."""
 
 from __future__ import annotations
 
@@ -18,31 +18,26 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pytest
+from conftest import FastParams
 from rerun.chunk import RrdReader
 
 from cocarry.app.core import commands as cmd
-from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.core.session import Session
 from cocarry.app.core.steplog import COLUMN
+from cocarry.app.paper.timing import paper_path_target
 from cocarry.app.telemetry import blueprint as bp
-from cocarry.app.telemetry.stream import (
-    Telemetry,
-    TelemetryError,
-    TelemetryParams,
-    install_signal_flush,
-    measure_overhead,
-    paper_path_target,
-    recording_name,
-)
+from cocarry.app.telemetry.cost import measure_overhead
+from cocarry.app.telemetry.params import TelemetryError, TelemetryParams
+from cocarry.app.telemetry.recordings import recording_name
+from cocarry.app.telemetry.signals import install_signal_flush
+from cocarry.app.telemetry.stream import Telemetry
+from cocarry.app.tools.wsclient import wait_until
 from cocarry.scenes.objects import ObjectParams
 from cocarry.scenes.world import World
 
 REPO = Path(__file__).resolve().parents[1]
 RUN_S = 3.0
 TRACK = np.array([[2.05, 0.0, 1.0], [2.05, 0.0, 0.7], [2.05, 0.0, 1.0], [3.05, 0.0, 1.0]])
-
-
-def _session(**kw: Any) -> Session:
-    return Session(SessionParams(settle_s=1.0, tare_average_s=0.2, **kw))
 
 
 def _drive(session: Session, tel: Telemetry, seconds: float, t0_s: float = 0.0) -> None:
@@ -88,10 +83,10 @@ def _events(data: dict[str, list[Any]]) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+def recorded(tmp_path_factory: pytest.TempPathFactory, fast_params: FastParams) -> dict[str, Any]:
     """A 3 s headless run of the paper's path (down move) recorded to a temporary .rrd."""
     path = tmp_path_factory.mktemp("rec") / "run.rrd"
-    session = _session()
+    session = Session(fast_params())
     tel = Telemetry(session, TelemetryParams(), track_points=TRACK)
     assert tel.start_recording(path=path) == path
     seq0 = session.log.count
@@ -192,8 +187,10 @@ def test_recording_file_verifies_and_has_events(recorded: dict[str, Any]) -> Non
         assert out.returncode == 0, out.stderr
 
 
-def test_switching_object_and_controller_keeps_one_file(tmp_path: Path) -> None:
-    session = _session(object="partial")
+def test_switching_object_and_controller_keeps_one_file(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
+    session = Session(fast_params(object="partial"))
     tel = Telemetry(session, TelemetryParams(recordings_dir=str(tmp_path / "rec")))
     path = tel.start_recording()
     assert path.parent == tmp_path / "rec" and path.name.endswith("_partial_aci.rrd")
@@ -213,9 +210,11 @@ def test_switching_object_and_controller_keeps_one_file(tmp_path: Path) -> None:
     tel.close()
 
 
-def test_model_rebuild_changes_the_object_in_the_same_file(tmp_path: Path) -> None:
+def test_model_rebuild_changes_the_object_in_the_same_file(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
     """A topology switch (new MjModel, model_version + 1): the capsules follow the new count."""
-    session = _session()
+    session = Session(fast_params())
     other = World(ObjectParams(name="custom", n_segments=10))
 
     class Swapped:  # the session, but its model is replaced after a while
@@ -226,6 +225,9 @@ def test_model_rebuild_changes_the_object_in_the_same_file(tmp_path: Path) -> No
         @property
         def model(self) -> Any:
             return other.model if self.swapped else session.model
+
+        def submit(self, command: Any) -> None:
+            session.submit(command)
 
         def latest(self) -> Any:
             snap = session.latest()
@@ -256,7 +258,9 @@ def test_killed_process_leaves_a_loadable_file(tmp_path: Path, signum: int) -> N
         f"""
         import numpy as np
         from cocarry.app.core.session import Session, SessionParams
-        from cocarry.app.telemetry.stream import Telemetry, TelemetryParams, install_signal_flush
+        from cocarry.app.telemetry.params import TelemetryParams
+        from cocarry.app.telemetry.signals import install_signal_flush
+        from cocarry.app.telemetry.stream import Telemetry
         s = Session(SessionParams(settle_s=0.3, tare_average_s=0.1))
         tel = Telemetry(s, TelemetryParams(file_period_s=0.2), track_points=np.zeros((0, 3)))
         install_signal_flush(tel)
@@ -278,7 +282,7 @@ def test_killed_process_leaves_a_loadable_file(tmp_path: Path, signum: int) -> N
         assert proc.stdout is not None
         line = proc.stdout.readline()  # blocks until the child has run 1 s of simulation
         assert line.strip() == "RUNNING"
-        time.sleep(0.5)
+        time.sleep(0.5)  # the scenario: killed at some point while it goes on recording
         proc.send_signal(signum)
         rc = proc.wait(timeout=30)
     finally:
@@ -322,8 +326,8 @@ def _listening(pid: int) -> list[tuple[str, int]]:
     return [(c.laddr.ip, c.laddr.port) for c in conns if c.status == psutil.CONN_LISTEN]
 
 
-def test_served_web_viewer_listens_on_loopback_only() -> None:
-    session = _session()
+def test_served_web_viewer_listens_on_loopback_only(fast_params: FastParams) -> None:
+    session = Session(fast_params())
     try:
         tel = Telemetry(session, TelemetryParams(live="serve"))
     except TelemetryError as error:  # pragma: no cover - a machine without the viewer binary
@@ -347,8 +351,10 @@ def test_served_web_viewer_listens_on_loopback_only() -> None:
         os.kill(pid, 0)  # the viewer process is gone
 
 
-def test_connect_streams_to_a_running_viewer_and_switches_live_modes() -> None:
-    session = _session()
+def test_connect_streams_to_a_running_viewer_and_switches_live_modes(
+    fast_params: FastParams,
+) -> None:
+    session = Session(fast_params())
     try:
         server = Telemetry(session, TelemetryParams(live="serve"), track_points=TRACK)
     except TelemetryError as error:  # pragma: no cover
@@ -365,8 +371,10 @@ def test_connect_streams_to_a_running_viewer_and_switches_live_modes() -> None:
         server.close()
 
 
-def test_unwritable_paths_give_clear_errors_and_the_session_runs(tmp_path: Path) -> None:
-    session = _session()
+def test_unwritable_paths_give_clear_errors_and_the_session_runs(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
+    session = Session(fast_params())
     blocker = tmp_path / "a_file"
     blocker.write_text("not a directory")
     tel = Telemetry(session, TelemetryParams(recordings_dir=str(blocker / "rec")))
@@ -413,7 +421,7 @@ def test_recording_names_are_generated_never_user_paths() -> None:
     assert weird.endswith(".rrd") and weird.startswith("20260304T050607Z_")
 
 
-def test_params_are_validated() -> None:
+def test_params_are_validated(fast_params: FastParams) -> None:
     with pytest.raises(ValueError, match="valid: off, spawn, serve, connect"):
         TelemetryParams(live="web")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"scalar_rate_hz must be in \[100, 2000\] Hz"):
@@ -422,35 +430,34 @@ def test_params_are_validated() -> None:
         TelemetryParams(connect_url="http://localhost:9876")
     with pytest.raises(ValueError, match="live_period_s"):
         TelemetryParams(live_period_s=0.0)
-    tel = Telemetry(_session(), TelemetryParams())
+    tel = Telemetry(Session(fast_params()), TelemetryParams())
     with pytest.raises(ValueError, match="valid: off, spawn, serve, connect"):
         tel.set_live("browser")
     assert tel.set_live("off") is None
 
 
-def test_background_thread_with_the_real_time_runner(tmp_path: Path) -> None:
+def test_background_thread_with_the_real_time_runner(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
     from cocarry.app.core.runner import SessionRunner
 
-    session = _session()
+    session = Session(fast_params())
     tel = Telemetry(session, TelemetryParams(file_period_s=0.1), track_points=TRACK)
     path = tel.start_recording(path=tmp_path / "live.rrd")
     runner = SessionRunner(session, speed=1.0)
     runner.start()
     tel.start()
     try:
-        deadline = time.monotonic() + 30.0
-        while session.latest().step < 300 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_until(lambda: session.latest().step >= 300, 30.0, "the loop to run")
         resets0, events0 = session.latest().resets, tel.stats.events
         session.submit(cmd.Reset())
-        deadline = time.monotonic() + 30.0
-        # Wait for the reset to be applied and for the telemetry thread to have seen it
-        # (it turns the session's "reset" notice into an event on its next capture).
-        while time.monotonic() < deadline and not (
-            session.latest().resets > resets0 and tel.stats.events > events0
-        ):
-            time.sleep(0.05)
-        assert session.latest().resets > resets0, "the reset was never applied"
+        # The reset applied, and seen by the telemetry thread (it turns the session's "reset"
+        # notice into an event on its next capture).
+        wait_until(
+            lambda: session.latest().resets > resets0 and tel.stats.events > events0,
+            30.0,
+            "the reset to be applied and recorded",
+        )
     finally:
         runner.stop()
         tel.close()
@@ -461,8 +468,8 @@ def test_background_thread_with_the_real_time_runner(tmp_path: Path) -> None:
     assert "reset" in _events(data)
 
 
-def test_measure_overhead_splits_the_cpu_time() -> None:
-    cost = measure_overhead(0.5, _session())
+def test_measure_overhead_splits_the_cpu_time(fast_params: FastParams) -> None:
+    cost = measure_overhead(0.5, Session(fast_params()))
     assert cost.sim_s == pytest.approx(0.5)
     assert cost.control_cpu_s > 0 and cost.telemetry_cpu_s >= 0 and cost.file_bytes > 0
     assert cost.startup_cpu_s > 0 and cost.close_cpu_s > 0  # one-off costs, reported apart
@@ -478,12 +485,12 @@ def _chunk_steps(path: Path, entity: str) -> list[np.ndarray]:
     ]
 
 
-def test_live_tiers_and_shared_rows_and_poses(tmp_path: Path) -> None:
+def test_live_tiers_and_shared_rows_and_poses(tmp_path: Path, fast_params: FastParams) -> None:
     """The live output sends the always visible plots every ``live_period_s`` and the other
     plots with the 3D every ``live_3d_period_s``; both outputs get every row and frame once,
     with forward kinematics run once per frame. (The live stream writes to a file here, so
     that its chunks can be read back; the cadence is the live output's own.)"""
-    session = _session()
+    session = Session(fast_params())
     params = TelemetryParams(live_period_s=0.2, live_3d_period_s=1.0, file_period_s=2.0)
     tel = Telemetry(session, params, track_points=TRACK)
     live_path = tmp_path / "live.rrd"
@@ -535,9 +542,9 @@ def test_paper_path_target_follows_the_experiment_path() -> None:
     np.testing.assert_allclose(paper_path_target(p0, 29.0), p0, atol=1e-12)
 
 
-def test_signal_handler_chains_to_the_previous_one(tmp_path: Path) -> None:
+def test_signal_handler_chains_to_the_previous_one(tmp_path: Path, fast_params: FastParams) -> None:
     """Ctrl-C: the recording is closed first, then KeyboardInterrupt goes on as usual."""
-    session = _session()
+    session = Session(fast_params())
     tel = Telemetry(session, TelemetryParams())
     path = tel.start_recording(path=tmp_path / "int.rrd")
     previous = signal.getsignal(signal.SIGINT)
@@ -546,7 +553,7 @@ def test_signal_handler_chains_to_the_previous_one(tmp_path: Path) -> None:
         _drive(session, tel, 0.2)
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(1.0)
+            time.sleep(1.0)  # ended early by the handler's KeyboardInterrupt; 1 s is the bound
     finally:
         signal.signal(signal.SIGINT, previous)
     assert not tel.recording
@@ -569,10 +576,12 @@ def _blueprint_entities(path: Path) -> list[str]:
     )
 
 
-def test_every_rotated_recording_carries_the_whole_blueprint(tmp_path: Path) -> None:
+def test_every_rotated_recording_carries_the_whole_blueprint(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
     """One telemetry, three files in a row (as the soak and the Record toggle rotate them): the
     single blueprint stream is re-logged into each, so every file opens with the same layout."""
-    session = _session()
+    session = Session(fast_params())
     tel = Telemetry(session, TelemetryParams(recordings_dir=str(tmp_path)))
     paths = []
     try:

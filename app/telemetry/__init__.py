@@ -1,1 +1,9 @@
-"""Rerun telemetry: blueprint, live streaming, recordings, the served web viewer."""
+"""Rerun telemetry of a session: live streaming, ``.rrd`` recordings, the served web viewer.
+
+``stream`` (the :class:`Telemetry` class) on top of: ``params`` (parameters, errors, stats),
+``blueprint`` (entity paths, default layout), ``columns`` (Arrow columns, scalar layout),
+``kinematics`` (3D frames), ``scene`` (static content), ``events`` (the event log),
+``outputs`` (one rerun stream per output), ``recordings`` (file names, free space),
+``viewer`` (loopback web viewer subprocess); beside it ``signals`` (flush on Ctrl-C/SIGTERM),
+``cost`` (CPU next to the control loop) and ``__main__`` (``python -m cocarry.app.telemetry``).
+"""

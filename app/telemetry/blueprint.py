@@ -1,28 +1,10 @@
 """The rerun entity tree of a cocarry session and the default viewer layout shipped with it.
 
 Entity paths mirror the viser scene (``/mj``, ``/track``, ``/arrows``) and scalar entities end
-in the paper's symbols, so a user finds a signal by its notation:
-
-* ``/aci/alpha`` (eq. 5), ``/aci/f_h`` (``F_H``: series x, y, z, norm) [N], ``/aci/v_h``,
-  ``/aci/v_adm``, ``/aci/v_d`` (series x, y, z) [m/s], ``/aci/x_d`` (x, y, z) [m]. Each vector
-  is one multi-series entity (one rerun chunk per send, the dominating cost); the per-axis
-  plots of the blueprint overlay one series of each velocity (``SeriesLines.visible_series``
-  overrides);
-* ``/robot/x_ee`` (x, y, z) [m], ``/robot/base`` (pose x [m], y [m], yaw [rad] and the
-  commanded planar speed [m/s]), ``/robot/qdot`` (the 9 commanded joint velocities after
-  safety, by joint name) [m/s, rad/s], ``/robot/status`` (QP ok 0/1; safety 0 ok, 1 clamped,
-  2 protective stop, 3 QP failed);
-* ``/human/f_arm`` (x, y, z): the force the human's arm applies to the hand [N];
-* ``/loop/rtf``: real-time factor of the control loop (0 headless);
-* 3D (world frame): ``/mj/robot`` (Boxes3D, Cylinders3D, Capsules3D) and ``/mj/human``
-  (Boxes3D, Capsules3D, Ellipsoids3D: hand and target ghost): every visible link geom, sizes
-  and colours static, poses per frame; ``/mj/object`` (the carried object's capsules, per
-  frame: it deforms, its colour follows alpha and its segment count changes with the
-  preset), ``/mj/x_d`` (desired end-effector position), ``/arrows/f_h`` (at the
-  end-effector, 0.02 m/N),
-  ``/arrows/velocities`` (``v_h`` at the hand, ``v_adm`` and ``v_d`` at the end-effector,
-  1 m per m/s, same colours as the plots), ``/track/{path,centreline}``;
-* ``/events``: text log (object/controller/parameter switches, reset, tare, protective stops).
+in the paper's symbols, so a user finds a signal by its notation (each constant below says
+what its entity holds, with units). Each vector is one multi-series entity (one rerun chunk
+per send, the dominating cost); the blueprint's per-axis plots overlay one series of each
+velocity (``SeriesLines.visible_series`` overrides). The 3D entities are in the world frame.
 
 Timelines: ``sim_time`` (duration: simulated time since the session started,
 ``step * control_dt_s``, monotonic across resets) and ``step`` (sequence: control step).
@@ -69,25 +51,47 @@ STEP_TIMELINE = "step"
 """Sequence timeline: control step."""
 
 ALPHA = "/aci/alpha"
+"""Adaptive index alpha (eq. 5), in [0, 1]."""
 F_H = "/aci/f_h"
+"""Human force ``F_H`` [N]: series x, y, z and the norm."""
 X_D = "/aci/x_d"
+"""Desired end-effector position ``x_d`` [m]: series x, y, z."""
 VELOCITIES = ("v_h", "v_adm", "v_d")
-"""The three velocities of the ACI (eq. 6: ``v_d = v_adm + alpha v_h``)."""
+"""The three velocities of the ACI (eq. 6: ``v_d = v_adm + alpha v_h``), each an entity
+``/aci/<name>`` (:func:`velocity_entity`) with series x, y, z [m/s]."""
 AXES = ("x", "y", "z")
 X_EE = "/robot/x_ee"
+"""Actual end-effector position [m]: series x, y, z."""
 BASE = "/robot/base"
+"""Base pose x [m], y [m], yaw [rad] and the commanded planar speed [m/s]."""
 QDOT = "/robot/qdot"
+"""The 9 commanded joint velocities after safety, by joint name [m/s, rad/s]."""
 STATUS = "/robot/status"
+"""QP ok (0/1); safety (0 ok, 1 clamped, 2 protective stop, 3 QP failed)."""
 F_ARM = "/human/f_arm"
+"""The force the human's arm applies to the hand [N]: series x, y, z."""
 RTF = "/loop/rtf"
+"""Real-time factor of the control loop (0 headless)."""
 EVENTS = "/events"
+"""Text log: object/controller/parameter switches, reset, tare, protective stops."""
 MJ = "/mj"
+"""The MuJoCo scene: ``/mj/robot`` (Boxes3D, Cylinders3D, Capsules3D) and ``/mj/human``
+(Boxes3D, Capsules3D, Ellipsoids3D: hand and target ghost), every visible link geom, sizes
+and colours static, poses per frame."""
 OBJECT = "/mj/object"
+"""The carried object's capsules, per frame: it deforms, its colour follows alpha and its
+segment count changes with the preset."""
 X_D_POINT = "/mj/x_d"
+"""Desired end-effector position, as a point."""
 ARROWS = "/arrows"
 F_H_ARROW = "/arrows/f_h"
+"""``F_H`` at the end-effector, 0.02 m/N."""
 VELOCITY_ARROWS = "/arrows/velocities"
+"""``v_h`` at the hand, ``v_adm`` and ``v_d`` at the end-effector, 1 m per m/s, the plots'
+colours."""
 TRACK = "/track"
+"""The paper's path: ``/track/path`` (as the hand traces it) and ``/track/centreline`` (its
+square on the floor)."""
 
 
 VELOCITY_RGB = {"v_h": (30, 160, 60), "v_adm": (160, 90, 230), "v_d": (235, 190, 40)}

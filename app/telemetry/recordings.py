@@ -1,0 +1,97 @@
+"""Where recordings go: generated ``.rrd`` names, their directory, the disk's free space.
+
+A generated name is ``<UTC timestamp>_<object>_<controller>.rrd`` with object and controller
+reduced to ``[a-z0-9-]``, so no user text can steer the path; an existing file is never
+overwritten (``_1``, ``_2``, ... are appended).
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import re
+import shutil
+from pathlib import Path
+
+from .params import TelemetryError
+
+__all__ = ["check_space", "new_recording_file", "recording_name"]
+
+
+def _safe_name(text: str) -> str:
+    """``text`` reduced to ``[a-z0-9-]`` (file-name safe), ``x`` when nothing is left."""
+    out = re.sub(r"[^a-z0-9-]+", "-", text.lower()).strip("-")
+    return out[:32] or "x"
+
+
+def recording_name(object_name: str, controller: str, when: datetime.datetime | None = None) -> str:
+    """The generated file name ``<UTC timestamp>_<object>_<controller>.rrd``.
+
+    Object and controller are reduced to ``[a-z0-9-]``, so no user text can steer the path.
+    """
+    when = datetime.datetime.now(datetime.UTC) if when is None else when
+    stamp = when.astimezone(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return f"{stamp}_{_safe_name(object_name)}_{_safe_name(controller)}.rrd"
+
+
+def check_space(folder: Path, min_free_mb: float) -> None:
+    """Raise :class:`TelemetryError` when ``folder``'s disk has less than ``min_free_mb`` [MB]."""
+    try:
+        free_mb = shutil.disk_usage(folder).free / 1e6
+    except OSError as error:
+        raise TelemetryError(f"cannot check free space in {str(folder)!r}: {error}") from error
+    if free_mb < min_free_mb:
+        raise TelemetryError(
+            f"disk almost full: {free_mb:.0f} MB free in {str(folder)!r} "
+            f"(recordings need >= {min_free_mb:.0f} MB)"
+        )
+
+
+def new_recording_file(
+    directory: str | os.PathLike[str],
+    path: str | os.PathLike[str] | None,
+    object_name: str,
+    controller: str,
+    min_free_mb: float,
+) -> Path:
+    """Create the (empty) file a recording will be written to; returns its path.
+
+    Args:
+        directory: Where a generated name goes (created when needed).
+        path: An explicit ``.rrd`` file instead (overwritten); None: a generated name.
+        object_name: Object preset, for the generated name.
+        controller: Controller, for the generated name.
+        min_free_mb: The disk must have at least this much free space [MB].
+
+    Raises:
+        TelemetryError: Not ``.rrd``, the directory or the file cannot be created, or the disk
+            is almost full.
+    """
+    if path is not None:
+        target = Path(path)
+        if target.suffix != ".rrd":
+            raise TelemetryError(f"recording file must end in .rrd, got {str(target)!r}")
+        folder = target.parent
+    else:
+        folder = Path(directory)
+        target = folder / recording_name(object_name, controller)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise TelemetryError(
+            f"cannot create the recordings directory {str(folder)!r}: {error.strerror or error}"
+        ) from error
+    if path is None:
+        stem, k = target.stem, 1
+        while target.exists():
+            target = folder / f"{stem}_{k}.rrd"
+            k += 1
+    check_space(folder, min_free_mb)
+    try:
+        with open(target, "wb"):
+            pass
+    except OSError as error:
+        raise TelemetryError(
+            f"cannot write the recording {str(target)!r}: {error.strerror or error}"
+        ) from error
+    return target

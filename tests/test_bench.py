@@ -12,8 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cocarry.app.tools import bench
-from cocarry.app.tools.bench import Bench, BenchConfig, MinkExamplePeer, format_report, run_bench
+from cocarry.app.tools.bench.command import Bench
+from cocarry.app.tools.bench.config import SCHEMA_VERSION, BenchConfig
+from cocarry.app.tools.bench.peer import MinkExamplePeer
+from cocarry.app.tools.bench.report import format_report
+from cocarry.app.tools.bench.run import run_bench
+from cocarry.app.tools.bench.telemetry import TELEMETRY_MODES
 from cocarry.scenes.objects import PRESET_NAMES
 from cocarry.scenes.robot import home_qpos, load_robot_model
 
@@ -43,7 +47,7 @@ def _is_stats(entry: object, n: int | None = None) -> bool:
 
 
 def test_every_section_is_present_and_well_formed(report: dict) -> None:
-    assert report["schema"] == bench.SCHEMA_VERSION
+    assert report["schema"] == SCHEMA_VERSION
     for name in ("presets", "chain", "rtf", "switch", "render", "telemetry"):
         assert "error" not in report[name], (name, report[name])
     assert "interactive" not in report  # interactive_s = 0 skips it
@@ -68,7 +72,7 @@ def test_every_section_is_present_and_well_formed(report: dict) -> None:
         assert _is_stats(entry, TINY.render_frames) and entry["cpu_per_frame_us"] >= 0.0
     tel = report["telemetry"]
     assert tel["ms_per_sim_s"] >= 0.0 and tel["ratio_to_control"] >= 0.0  # record alone
-    assert set(tel["modes"]) == set(bench.TELEMETRY_MODES)
+    assert set(tel["modes"]) == set(TELEMETRY_MODES)
     for mode, entry in tel["modes"].items():
         assert "error" not in entry, (mode, entry)
         assert entry["n"] == TINY.telemetry_repeats == len(entry["ratios"])
@@ -89,7 +93,7 @@ def test_ratios_and_targets_follow_from_the_medians(report: dict) -> None:
     names = {t["name"] for t in report["targets"]}
     assert {f"full_over_physics_qp.{p}" for p in PRESET_NAMES} <= names
     assert {"rtf.rigid", "rtf.partial", "rtf.rope_n40", "switch.object_preset_max_ms"} <= names
-    assert {f"telemetry.{mode}" for mode in bench.TELEMETRY_MODES} <= names
+    assert {f"telemetry.{mode}" for mode in TELEMETRY_MODES} <= names
     for t in report["targets"]:
         passed = t["value"] <= t["limit"] if t["kind"] == "max" else t["value"] >= t["limit"]
         assert t["ok"] == passed
@@ -140,3 +144,31 @@ def test_mink_example_peer_tracks_a_pose() -> None:
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
     assert np.linalg.norm(data.site("ee").xpos - goal) < 0.01
+
+
+def test_load_clients_read_frames_without_decoding() -> None:
+    """The render section's clients (``decode=False``) count frame bytes, keep no messages."""
+    import contextlib
+    import io
+
+    import viser
+
+    from cocarry.app.tools.bench.clients import raw_clients
+    from cocarry.app.tools.wsclient import ViserClient, wait_until
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        server.scene.add_frame("/load", show_axes=True)
+        client = ViserClient(int(server.get_port()), keep=0, decode=False)
+        try:
+            wait_until(lambda: client.bytes > 0, 30.0, "the first frame")
+            assert client.count == 0 and not client.snapshot() and client.decode_errors == 0
+        finally:
+            client.close()
+        wait_until(lambda: not server.get_clients(), 30.0, "the client to leave")
+        with raw_clients(server, 2):
+            assert len(server.get_clients()) == 2
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()

@@ -1,9 +1,9 @@
-"""The soak (issue 8): the whole demo unattended with random and bad input, checked.
+"""The soak: the whole demo unattended with random and bad input, checked.
 
 A short soak runs in CI: real-time runner, viser server with two raw websocket clients that
 come and go (sometimes mid-drag), random drags with bad values, switches, parameter events
-(some invalid), resets, recording with rerun, and the checks of :class:`tools.soak.SoakReport`.
-The 30-minute figures are in the issue's closing note.
+(some invalid), resets, recording with rerun, and the checks of
+:class:`cocarry.app.tools.soak.report.SoakReport`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,9 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-from cocarry.app.tools.soak import Soak, listening_sockets, rss_mb, verify_recording
+from cocarry.app.tools.soak.command import Soak
+from cocarry.app.tools.soak.process import listening_sockets, rss_mb
+from cocarry.app.tools.soak.recordings import verify_recording
 
 
 def test_short_soak_passes_every_check(tmp_path: Path) -> None:
@@ -44,7 +46,7 @@ def test_short_soak_passes_every_check(tmp_path: Path) -> None:
 
 def test_soak_fails_on_a_check() -> None:
     """A report with one failed figure is not ok, and the summary says which check."""
-    from cocarry.app.tools.soak import SoakReport
+    from cocarry.app.tools.soak.report import SoakReport
 
     report = SoakReport(minutes=1.0, seed=0, clients=0, rss_baseline_mb=100.0, rss_final_mb=110.0)
     assert not report.ok, report.summary()

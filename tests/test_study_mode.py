@@ -1,4 +1,4 @@
-"""Study mode (issue 9): the protocol with a scripted participant, its files, blinding in the
+"""Study mode: the protocol with a scripted participant, its files, blinding in the
 browser, resuming after a crash, questionnaire validation, the report.
 
 The scripted participant drives the hand target exactly as the gizmo does (``SetHandTarget``
@@ -17,48 +17,50 @@ import itertools
 import json
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import viser
+from conftest import FastParams, Rig
 
 from cocarry.app.core import commands as cmd
-from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.core.session import Session
 from cocarry.app.paper.path import INTERVAL_NAMES, min_jerk, path_waypoints
-from cocarry.app.study.mode import (
-    LIKERT_STATEMENTS,
-    QUESTIONNAIRE_COLUMNS,
-    TLX_PAIRS,
-    TRIAL_COLUMNS,
-    PathProgress,
-    QuestionnaireError,
-    StudyMode,
-    StudyModeParams,
-    StudyReport,
-    append_row,
-    make_schedule,
-    parse_questionnaire,
-    read_rows,
-    validate_participant_id,
-)
+from cocarry.app.study.blind import BLIND_OPTION, BlindSession, UndeclaredElementError
+from cocarry.app.study.mode import StudyMode
 from cocarry.app.study.panel import (
-    BLIND_OPTION,
     LIKERT_OPTIONS,
     TLX_OPTIONS,
     UNANSWERED,
     StudyPanel,
-    blind_text,
+    attach_study,
 )
-from cocarry.app.tools.screenshot import free_port
+from cocarry.app.study.progress import PathProgress
+from cocarry.app.study.protocol import StudyModeParams, blind_text, validate_participant_id
+from cocarry.app.study.questionnaire import (
+    LIKERT_STATEMENTS,
+    TLX_PAIRS,
+    QuestionnaireError,
+    parse_questionnaire,
+)
+from cocarry.app.study.report import StudyReport
+from cocarry.app.study.rows import (
+    QUESTIONNAIRE_COLUMNS,
+    STUDY_TRIAL_COLUMNS,
+    append_row,
+    read_rows,
+)
+from cocarry.app.study.schedule import make_schedule
 from cocarry.app.tools.wsclient import connect, wait_until
+from cocarry.app.web.demo import RunningDemo
 from cocarry.app.web.panel import DemoUI
+from cocarry.app.web.reveal import Reveals
 
 SCALE = 0.2  # 6 cm down-up, 20 cm square, 2 cm band: reach 1 cm, start zone 5 mm
 PARAMS = StudyModeParams(reps=1, scale=SCALE)
-SESSION = SessionParams(settle_s=1.0)
 NAMES = re.compile(r"\baci\b|admittance", re.IGNORECASE)
 
 
@@ -221,12 +223,12 @@ class UIRun:
 
 
 @pytest.fixture(scope="module")
-def ui_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UIRun]:
+def ui_run(tmp_path_factory: pytest.TempPathFactory, fast_params: FastParams) -> Iterator[UIRun]:
     """A 2 × 1 protocol with familiarisation, driven through the study panel of a real viser
     server and DemoUI, with a websocket client that connected once the study was attached."""
     directory = tmp_path_factory.mktemp("study_ui")
-    session = Session(SESSION)
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    session = Session(fast_params())
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     ui = DemoUI(server, session)
     study = StudyMode(session, directory, PARAMS)
     panel = StudyPanel(server, ui, study, owns_study=True)
@@ -333,7 +335,7 @@ def _rrd_steps(path: Path) -> np.ndarray:
 
 
 def _trials(directory: Path) -> list[dict[str, str]]:
-    rows, skipped = read_rows(directory / "trials.csv", TRIAL_COLUMNS)
+    rows, skipped = read_rows(directory / "trials.csv", STUDY_TRIAL_COLUMNS)
     assert skipped == 0
     return rows
 
@@ -381,7 +383,7 @@ def test_scripted_participant_completes_a_2x1_protocol(ui_run: UIRun) -> None:
         assert all(0 <= v <= 100 and v % 5 == 0 for v in tlx)
         assert r["w_mental"] == "" and r["tlx_weighted"] == ""  # no weighting step asked
     with (ui_run.directory / "trials.csv").open() as f:
-        assert next(csv.reader(f)) == list(TRIAL_COLUMNS)
+        assert next(csv.reader(f)) == list(STUDY_TRIAL_COLUMNS)
 
 
 def test_invalid_input_is_refused_with_a_message(ui_run: UIRun) -> None:
@@ -452,9 +454,11 @@ def test_report_of_a_directory_without_trials_says_so(
 
 
 # ------------------------------------------------------------------------ crash and resume
-def test_resuming_after_a_crash_continues_with_the_next_trial(tmp_path: Path) -> None:
+def test_resuming_after_a_crash_continues_with_the_next_trial(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
     params = dataclasses.replace(PARAMS, familiarisation=False, record_rrd=False)
-    session = Session(SESSION)
+    session = Session(fast_params())
     study = StudyMode(session, tmp_path, params)
     study.begin("P07")
     study.accept_rules()
@@ -473,7 +477,7 @@ def test_resuming_after_a_crash_continues_with_the_next_trial(tmp_path: Path) ->
         f.write("P07,trial,2,B,admitt")
     del study, session  # the process is gone
 
-    session = Session(SESSION)
+    session = Session(fast_params())
     study = StudyMode(session, tmp_path, params)
     study.begin("p07")  # same person, typed in lower case
     assert study.view().trials_done == 1 and "resuming P07" in study.view().message
@@ -481,7 +485,7 @@ def test_resuming_after_a_crash_continues_with_the_next_trial(tmp_path: Path) ->
     assert study.current == second  # the interrupted trial comes next, not the first again
     p = Participant(session, study)
     _complete(p, study)
-    rows, skipped = read_rows(tmp_path / "trials.csv", TRIAL_COLUMNS)
+    rows, skipped = read_rows(tmp_path / "trials.csv", STUDY_TRIAL_COLUMNS)
     assert skipped == 1  # the torn line
     assert [(r["trial_index"], r["controller"], r["valid"]) for r in rows] == [
         ("1", first.controller, "1"),
@@ -494,9 +498,11 @@ def test_resuming_after_a_crash_continues_with_the_next_trial(tmp_path: Path) ->
     assert study.state == "finished"
 
 
-def test_a_session_reset_aborts_the_trial_and_redoes_it(tmp_path: Path) -> None:
+def test_a_session_reset_aborts_the_trial_and_redoes_it(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
     params = dataclasses.replace(PARAMS, familiarisation=False, record_rrd=False)
-    session = Session(SESSION)
+    session = Session(fast_params())
     study = StudyMode(session, tmp_path, params)
     study.begin("P02")
     study.accept_rules()
@@ -609,33 +615,69 @@ def test_append_only_rows_survive_a_torn_line(tmp_path: Path) -> None:
         read_rows(other, QUESTIONNAIRE_COLUMNS)
 
 
-def test_attach_study_on_a_running_demo_blinds_it_and_close_restores_it(tmp_path: Path) -> None:
-    from cocarry.app.study.mode import attach_study
-    from cocarry.app.study.panel import BlindSession
-    from cocarry.app.web.demo import start_demo
-
-    demo = start_demo(host="127.0.0.1", port=free_port(), params=SESSION)
+def test_attach_study_on_a_running_demo_blinds_it_and_close_restores_it(
+    tmp_path: Path, make_demo: Callable[..., RunningDemo], fast_params: FastParams
+) -> None:
+    demo = make_demo(host="127.0.0.1", params=fast_params())
+    ui = demo.ui
+    options = tuple(ui.controller_dropdown.options)
+    panel = attach_study(demo, tmp_path, PARAMS)
     try:
-        ui = demo.ui
-        options = tuple(ui.controller_dropdown.options)
-        panel = attach_study(demo, tmp_path, PARAMS)
-        try:
-            assert isinstance(ui.session, BlindSession)
-            assert tuple(ui.controller_dropdown.options) == (BLIND_OPTION,)
-            assert not ui.controller_dropdown.visible and not ui.status.visible
-            ui.session.submit(cmd.SetController("admittance"))  # the demo panel cannot switch
-            step = demo.session.latest().step
-            panel.id_text.value = "P03"
-            panel.begin_button.value = True
-            wait_until(lambda: panel.study.state == "rules", what="the rules")
-            wait_until(lambda: panel.rules_md.visible, what="the panel's thread to show them")
-            # A command submitted before ``step`` is applied by the step after it.
-            wait_until(lambda: demo.session.latest().step > step + 1, what="the loop to step")
-            assert demo.session.latest().controller == "aci"
-        finally:
-            panel.close()
-        assert ui.session is demo.session
-        assert tuple(ui.controller_dropdown.options) == options
-        assert ui.controller_dropdown.visible and ui.status.visible
+        assert isinstance(ui.session, BlindSession)
+        assert tuple(ui.controller_dropdown.options) == (BLIND_OPTION,)
+        assert not ui.controller_dropdown.visible and not ui.status.visible
+        ui.session.submit(cmd.SetController("admittance"))  # the demo panel cannot switch
+        step = demo.session.latest().step
+        panel.id_text.value = "P03"
+        panel.begin_button.value = True
+        wait_until(lambda: panel.study.state == "rules", what="the rules")
+        wait_until(lambda: panel.rules_md.visible, what="the panel's thread to show them")
+        # A command submitted before ``step`` is applied by the step after it.
+        wait_until(lambda: demo.session.latest().step > step + 1, what="the loop to step")
+        assert demo.session.latest().controller == "aci"
     finally:
-        demo.stop()
+        panel.close()
+    assert ui.session is demo.session
+    assert tuple(ui.controller_dropdown.options) == options
+    assert ui.controller_dropdown.visible and ui.status.visible
+
+
+# ------------------------------------------------------------------------ blinding by construction
+def test_the_study_refuses_a_demo_element_that_is_not_declared(rig: Rig, tmp_path: Path) -> None:
+    """Fail closed: an element shown without a declaration of what it reveals could name the
+    controller, so the study does not attach (and leaves the demo as it was)."""
+    study = StudyMode(rig.session, tmp_path, dataclasses.replace(PARAMS, record_rrd=False))
+    extra = rig.server.gui.add_markdown("alpha 0.73 (aci)")
+    with pytest.raises(UndeclaredElementError, match=r"not declared.*'alpha 0\.73 \(aci\)'"):
+        StudyPanel(rig.server, rig.ui, study)
+    assert rig.ui.session is rig.session and rig.ui.controller_dropdown.visible
+    extra.remove()
+    label = rig.server.scene.add_label("/labels/extra", "admittance")
+    with pytest.raises(UndeclaredElementError, match="scene node '/labels/extra'"):
+        StudyPanel(rig.server, rig.ui, study)
+    label.remove()
+    StudyPanel(rig.server, rig.ui, study).close()  # all declared again: it attaches
+
+
+def test_a_declared_revealing_element_is_hidden_and_a_safe_one_stays(
+    rig: Rig, tmp_path: Path
+) -> None:
+    gui, add = rig.server.gui, rig.ui.elements.add
+    gain = add("test/gain", gui.add_slider("gain", 0.0, 1.0, 0.1, 0.5), reveals=Reveals.TUNING)
+    note = add("test/note", gui.add_markdown("drag the hand"), reveals=Reveals.NOTHING)
+    laws = gui.add_dropdown("law", ("aci", "admittance"))
+    law = add("test/law", laws, reveals=Reveals.CONTROLLER)
+    label = rig.server.scene.add_label("/labels/test", "alpha = 0.7")
+    alpha = add("test/alpha", label, reveals=Reveals.CONTROL_STATE)
+    study = StudyMode(rig.session, tmp_path, dataclasses.replace(PARAMS, record_rrd=False))
+    panel = StudyPanel(rig.server, rig.ui, study)
+    try:
+        assert not gain.visible and gain.disabled and not alpha.visible and note.visible
+        assert tuple(law.options) == (BLIND_OPTION,) and law.value == BLIND_OPTION
+        assert not law.visible and law.disabled
+        shown = [e.name for e in rig.ui.elements.revealing() if e.handle.visible]
+        assert shown == []
+    finally:
+        panel.close()
+    assert gain.visible and not gain.disabled and alpha.visible and note.visible
+    assert tuple(law.options) == ("aci", "admittance") and law.visible

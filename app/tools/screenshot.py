@@ -2,13 +2,13 @@
 
 Usage::
 
-    .venv/bin/python -m app.screenshot static/screenshot.png
+    .venv/bin/python -m cocarry.app.tools.screenshot static/screenshot.png
 
 starts the demo on a free loopback port, opens it in ``/usr/bin/chromium`` (headless,
 SwiftShader WebGL; never ``playwright install``), waits for the first WebGL render, lets the
 hand sweep the object sideways so that alpha and the force arrow show something,
-and saves the page as a PNG. The helpers here (free port, browser launch, waiting for a
-non-blank canvas, pointing the camera) are shared with ``tests/test_browser.py``.
+and saves the page as a PNG. The helpers here (browser launch, waiting for a non-blank
+canvas, hiding the toasts) are shared with ``tests/test_browser.py``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import argparse
 import io
 import os
 import shutil
-import socket
 import sys
 import threading
 import time
@@ -26,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from ..core.net import free_port
+
 __all__ = [
     "CHROMIUM",
     "canvas_std",
     "chromium_path",
-    "free_port",
     "hide_notifications",
     "launch_chromium",
     "main",
@@ -53,13 +53,6 @@ def chromium_path() -> str | None:
         return path
     found = shutil.which("chromium")
     return found
-
-
-def free_port() -> int:
-    """A TCP port that is free on 127.0.0.1 right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def launch_chromium(playwright: Any, executable: str | None = None) -> Any:
@@ -179,8 +172,10 @@ def take_screenshot(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m app.screenshot OUT.png``: see the module docstring."""
-    parser = argparse.ArgumentParser(prog="python -m app.screenshot", description=__doc__)
+    """``python -m cocarry.app.tools.screenshot OUT.png``: see the module docstring."""
+    parser = argparse.ArgumentParser(
+        prog="python -m cocarry.app.tools.screenshot", description=__doc__
+    )
     parser.add_argument("out", type=Path, nargs="?", default=Path("static/screenshot.png"))
     parser.add_argument("--width", type=int, default=1400)
     parser.add_argument("--height", type=int, default=850)

@@ -1,11 +1,12 @@
 """A raw websocket client of a viser server, speaking its wire protocol as a browser does.
 
-The soak (:mod:`app.soak`) and the tests drive the demo through it: it connects to
-``ws://127.0.0.1:<port>`` with the subprotocol ``viser-v<version>``, reports a camera first
-(viser registers a client, and runs GUI callbacks for it, only after that first camera
-message), decodes every server frame (an 8-byte size, an 8-byte compressed size, a zstd
-block holding a msgpack batch ``{"messages": [...]}``) in a reader thread, and sends plain
-msgpack messages: GUI value updates and the gizmo's drag start / update / end.
+The soak (:mod:`.soak`), the benchmark's load clients (:mod:`.bench.clients`) and the tests
+drive the demo through it: it connects to ``ws://127.0.0.1:<port>`` with the subprotocol
+``viser-v<version>``, reports a camera first (viser registers a client, and runs GUI
+callbacks for it, only after that first camera message), decodes every server frame (an
+8-byte size, an 8-byte compressed size, a zstd block holding a msgpack batch
+``{"messages": [...]}``) in a reader thread, and sends plain msgpack messages: GUI value
+updates and the gizmo's drag start / update / end.
 
 viser ends the replay of its persistent state to a new connection with a
 ``ReplayDoneMessage``: :meth:`ViserClient.wait_replayed` waits for it, so a test knows it
@@ -108,6 +109,8 @@ class ViserClient:
         keep: How many decoded messages to keep, oldest dropped first [-]; None: all.
         timeout_s: Connection (opening handshake) timeout [s].
         host: The server's address.
+        decode: Decode every frame; False only reads and counts the frames (a load client
+            whose own CPU stays small, as the benchmark's).
     """
 
     def __init__(
@@ -116,8 +119,10 @@ class ViserClient:
         keep: int | None = 2000,
         timeout_s: float = 20.0,
         host: str = "127.0.0.1",
+        decode: bool = True,
     ) -> None:
         self.port = int(port)
+        self.decode = decode
         self.ws: ClientConnection = _ws_connect(
             f"ws://{host}:{self.port}",
             subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
@@ -157,6 +162,8 @@ class ViserClient:
                 if not isinstance(frame, bytes):
                     continue
                 self.bytes += len(frame)
+                if not self.decode:
+                    continue
                 try:
                     size = int.from_bytes(frame[0:8], "little")
                     csize = int.from_bytes(frame[8:16], "little")

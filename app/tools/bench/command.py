@@ -1,0 +1,42 @@
+"""The ``Bench`` command (``cocarry bench``): run, print the table, optionally write JSON."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from ...core.jsonfile import write_json
+from .config import BenchConfig
+from .report import format_report
+from .run import run_bench
+
+__all__ = ["Bench", "main"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Bench:
+    """Measure the cost of physics, QP, ACI and the full control cycle (``cocarry bench``)."""
+
+    json: Path | None = None
+    """Also write the report as JSON to this file."""
+    quick: bool = False
+    """Few repetitions (< 20 s): a smoke run, not a measurement to quote."""
+
+    def run(self) -> int:
+        """Run, print the table (and write the JSON, NaN and inf as null); returns 0."""
+        cfg = BenchConfig.quick() if self.quick else BenchConfig.full()
+        report = run_bench(cfg, log=lambda text: print(f"... {text}", file=sys.stderr, flush=True))
+        print(format_report(report), flush=True)
+        if self.json is not None:
+            path = Path(self.json)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_json(path, report)
+        return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cocarry.app.tools.bench [--json FILE] [--quick]``."""
+    import tyro
+
+    return tyro.cli(Bench, args=argv).run()

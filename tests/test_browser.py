@@ -1,4 +1,4 @@
-"""The demo in a real browser: Debian's chromium, headless, driven by playwright (issue 4).
+"""The demo in a real browser: Debian's chromium, headless, driven by playwright.
 
 One demo (real Session, runner, ViserServer, UI) and one page are shared by the tests, since
 the first WebGL render through SwiftShader takes several seconds. Without chromium the tests
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import itertools
-import os
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -18,13 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from cocarry.app.tools.screenshot import (
-    chromium_path,
-    free_port,
-    launch_chromium,
-    scene_canvas_png,
-    wait_for_render,
-)
+from cocarry.app.tools.screenshot import launch_chromium, scene_canvas_png, wait_for_render
+from cocarry.app.tools.wsclient import wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -33,29 +27,9 @@ RENDER_TIMEOUT_S = 150.0  # SwiftShader on a loaded 2-core machine can be slow
 REACH_TIMEOUT_S = 60.0
 
 
-def _require_browser() -> str:
-    path = chromium_path()
-    required = os.environ.get("COCARRY_REQUIRE_BROWSER", "") == "1"
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        if required:
-            pytest.fail("COCARRY_REQUIRE_BROWSER=1 but playwright is not installed")
-        pytest.skip("playwright is not installed")
-    if path is None:
-        if required:
-            pytest.fail("COCARRY_REQUIRE_BROWSER=1 but /usr/bin/chromium is missing")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    return path
-
-
 def _wait(pred: Callable[[], bool], what: str, timeout_s: float = REACH_TIMEOUT_S) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+    """:func:`wait_until` at a pace a page can take (each poll may ask the browser)."""
+    wait_until(pred, timeout_s, what, interval_s=0.05)
 
 
 class Browser:
@@ -72,25 +46,24 @@ class Browser:
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    path = _require_browser()
+def browser(chromium: str) -> Iterator[Browser]:
     from playwright.sync_api import sync_playwright
 
     from cocarry.app.web.demo import start_demo
 
     # Quarter speed: the control loop then leaves most of the 2 cores to SwiftShader; every
     # check here is about the browser reaching the session, not about dynamics.
-    demo = start_demo(host="127.0.0.1", port=free_port(), speed=0.25)
+    demo = start_demo(host="127.0.0.1", port=0, speed=0.25)
     try:
         with sync_playwright() as p:
-            chromium = launch_chromium(p, path)
+            launched = launch_chromium(p, chromium)
             try:
-                page = chromium.new_page(viewport=VIEWPORT)  # type: ignore[arg-type]
+                page = launched.new_page(viewport=VIEWPORT)  # type: ignore[arg-type]
                 page.goto(demo.url, wait_until="load")
                 std = wait_for_render(page, timeout_s=RENDER_TIMEOUT_S)
                 yield Browser(demo, page, std)
             finally:
-                chromium.close()
+                launched.close()
     finally:
         demo.stop()
 

@@ -1,11 +1,11 @@
-"""The viser UI against a real ``ViserServer`` and the real ``Session`` (issue 4).
+"""The viser UI against a real ``ViserServer`` and the real ``Session``.
 
-Two set-ups: ``rig`` builds Session + ViserServer + DemoUI and the test steps the session and
-renders frames itself (deterministic, in simulated time); ``start_demo`` is the product's
-full stack (real-time runner and render thread) for the HTTP, websocket and port checks.
-Raw websocket clients (:mod:`app.wsclient`) speak viser's wire protocol like a browser.
-Whatever viser does in its own threads (GUI and gizmo callbacks, disconnects) is awaited
-with a deadline on the condition itself, never with a fixed sleep.
+Two set-ups (``tests/conftest.py``): ``rig`` is Session + ViserServer + DemoUI and the test
+steps the session and renders frames itself (deterministic, in simulated time); ``make_demo``
+is the product's full stack (real-time runner and render thread) for the HTTP, websocket and
+port checks. Raw websocket clients (:mod:`cocarry.app.tools.wsclient`) speak viser's wire
+protocol like a browser. Whatever viser does in its own threads (GUI and gizmo callbacks,
+disconnects) is awaited with a deadline on the condition itself, never with a fixed sleep.
 """
 
 from __future__ import annotations
@@ -19,29 +19,31 @@ import socket
 import threading
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import viser
+from conftest import Rig
 
 from cocarry.app.core import commands as cmd
-from cocarry.app.core.session import Session, SessionParams
-from cocarry.app.tools.screenshot import free_port
-from cocarry.app.tools.wsclient import GIZMO, connect, wait_until
-from cocarry.app.web.demo import start_demo
-from cocarry.app.web.panel import (
+from cocarry.app.core.session import SessionParams
+from cocarry.app.paper.path import MOVEMENT_NAMES, PathParams, path_waypoints
+from cocarry.app.telemetry.params import TelemetryParams
+from cocarry.app.tools.wsclient import GIZMO, ViserClient, wait_until
+from cocarry.app.web.demo import RunningDemo, start_demo
+from cocarry.app.web.overlays import (
     ALPHA_DEFORMABLE_RGB,
     ALPHA_RIGID_RGB,
-    CONTROLLER_OPTIONS,
-    OBJECT_OPTIONS,
-    SPEED_OPTIONS,
-    DemoUI,
-    TrackSpec,
+    TRACK_START_M,
     alpha_rgb,
-    track_waypoints,
 )
+from cocarry.app.web.panel import CONTROLLER_OPTIONS, OBJECT_OPTIONS, SPEED_OPTIONS, DemoUI
+from cocarry.app.web.rerun_panel import attach_telemetry
+from cocarry.app.web.reveal import Reveals
+from cocarry.scenes.objects import object_preset
 
 
 # ------------------------------------------------------------------------ helpers
@@ -54,48 +56,16 @@ def _scene_updates(messages: list[dict[str, Any]], prefix: str) -> int:
 
 
 # ------------------------------------------------------------------------ fixtures
-@dataclasses.dataclass
-class Rig:
-    session: Session
-    server: viser.ViserServer
-    ui: DemoUI
-    speeds: list[float]
-
-    @property
-    def port(self) -> int:
-        return int(self.server.get_port())
-
-    def run(self, seconds: float) -> None:
-        """Step the session ``seconds`` of simulated time, rendering every 1/30 s."""
-        n = round(seconds / self.session.control_dt_s)
-        every = max(1, round(1 / 30 / self.session.control_dt_s))
-        for k in range(n):
-            self.session.step()
-            if k % every == 0:
-                self.ui.render_once()
-        self.ui.render_once()
-
-
-def _rig(obj: str) -> Iterator[Rig]:
-    session = Session(SessionParams(object=obj))  # type: ignore[arg-type]
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    speeds: list[float] = []
-    ui = DemoUI(server, session, set_speed=speeds.append)
-    try:
-        yield Rig(session, server, ui, speeds)
-    finally:
-        ui.close()
-        server.stop()
+@pytest.fixture
+def rig(make_rig: Callable[..., Rig]) -> Rig:
+    """Partial/ACI with the product's settle and tare, and the panel's speed selector."""
+    return make_rig(SessionParams(object="partial"), with_speed=True)
 
 
 @pytest.fixture
-def rig() -> Iterator[Rig]:
-    yield from _rig("partial")
-
-
-@pytest.fixture
-def rigid_rig() -> Iterator[Rig]:
-    yield from _rig("rigid")
+def rigid_rig(make_rig: Callable[..., Rig]) -> Rig:
+    """As ``rig``, with the rigid object."""
+    return make_rig(SessionParams(object="rigid"), with_speed=True)
 
 
 # ------------------------------------------------------------------------ pure helpers
@@ -113,17 +83,35 @@ def test_alpha_colour_runs_from_rigid_blue_to_deformable_orange() -> None:
 
 
 def test_track_is_the_papers_path() -> None:
-    spec = TrackSpec()
-    points, names = track_waypoints(spec)
-    assert names == ("down", "up", "pull", "right", "push", "left")
-    start = np.array(spec.start_m)
+    spec = PathParams()
+    points = path_waypoints(TRACK_START_M, spec)
+    assert MOVEMENT_NAMES == ("down", "up", "pull", "right", "push", "left")
+    start = np.array(TRACK_START_M)
+    assert np.allclose(start, [2.05, 0.0, 1.0])
     assert np.allclose(points[0], start) and np.allclose(points[-1], start)
     assert np.allclose(points[1] - points[0], [0, 0, -spec.depth_m])
     steps = np.diff(points[2:], axis=0)
     assert np.allclose(steps, [[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]])  # pull, right...
     assert np.allclose(np.linalg.norm(steps, axis=1), spec.side_m)
-    with pytest.raises(ValueError, match="tolerance_m"):
-        TrackSpec(tolerance_m=0.6)
+    assert spec.band_m == 0.1
+    with pytest.raises(ValueError, match="band_m"):
+        PathParams(band_m=0.6)
+
+
+def test_the_drawn_track_is_the_papers_path(rig: Rig) -> None:
+    """The path line at carrying height joins the corners of :func:`path_waypoints`; the band
+    on the floor is ``band_m`` wide on either side of the square."""
+    nodes = rig.server.scene._handle_from_node_name
+    points = path_waypoints(TRACK_START_M, rig.ui.track)
+    path, band_mesh = nodes["/track/path"], nodes["/track/band"]
+    assert isinstance(path, viser.LineSegmentsHandle) and isinstance(band_mesh, viser.MeshHandle)
+    drawn = np.asarray(path.points, dtype=float)
+    assert np.allclose(drawn, np.stack([points[:-1], points[1:]], axis=1), atol=1e-6)
+    band = np.asarray(band_mesh.vertices, dtype=float)
+    square = points[2:, :2]
+    lo, hi = square.min(axis=0), square.max(axis=0)
+    assert np.allclose(band[:, :2].min(axis=0), lo - rig.ui.track.band_m, atol=1e-6)
+    assert np.allclose(band[:, :2].max(axis=0), hi + rig.ui.track.band_m, atol=1e-6)
 
 
 def test_geom_renderer_poses_equal_mujoco_forward_kinematics(rig: Rig) -> None:
@@ -153,6 +141,53 @@ def test_geom_renderer_poses_equal_mujoco_forward_kinematics(rig: Rig) -> None:
 
 
 # ------------------------------------------------------------------------ served page, GUI
+def _gui_handles(server: viser.ViserServer) -> list[Any]:
+    """Every GUI handle the server holds: each container's children (folders, inputs,
+    markdown, plots), modals, panels and commands (viser 1.1's private registries)."""
+    gui = server.gui
+    found = [
+        child
+        for container in list(gui._container_handle_from_uuid.values())
+        for child in list(getattr(container, "_children", {}).values())
+    ]
+    for registry in (gui._modal_handle_from_uuid, gui._panel_handle_from_uuid):
+        found += list(registry.values())
+    return found + list(gui._command_handle_from_uuid.values())
+
+
+def _undeclared(ui: DemoUI) -> list[str]:
+    """Every GUI handle and scene node on the server that ``ui.elements`` does not declare."""
+    missing = [type(h).__name__ for h in _gui_handles(ui.server) if not ui.elements.declares(h)]
+    nodes = ui.server.scene._handle_from_node_name
+    return missing + [name for name, h in nodes.items() if not ui.elements.declares(h)]
+
+
+def test_every_panel_element_and_scene_node_is_declared(rig: Rig) -> None:
+    """The study blinds from :attr:`DemoUI.elements`: an element built without a declaration
+    fails here; a rebuilt renderer (topology switch) re-declares its nodes."""
+    ui = rig.ui
+    assert _undeclared(ui) == []
+    by_name = {e.name: e.reveals for e in ui.elements}
+    assert by_name["pause_button"] is Reveals.NOTHING and by_name["gizmo"] is Reveals.NOTHING
+    assert by_name["folder/Simulation"] is Reveals.NOTHING
+    assert by_name["controller_dropdown"] is Reveals.CONTROLLER
+    assert by_name["status"] is Reveals.CONTROL_STATE
+    assert by_name["alpha_label"] is Reveals.CONTROL_STATE
+    assert by_name["mass_slider"] is Reveals.TUNING
+    assert by_name["object_dropdown"] is Reveals.PROTOCOL
+    version = rig.session.latest().model_version
+    rope = dataclasses.replace(object_preset("rope"), n_segments=8)  # another topology
+    rig.session.submit(cmd.SetObject(rope))
+    rig.run(0.1)
+    assert rig.session.latest().model_version != version  # the renderer was rebuilt
+    assert _undeclared(ui) == []
+    live = set(map(id, _gui_handles(ui.server))) | set(
+        map(id, ui.server.scene._handle_from_node_name.values())
+    )
+    stale = [e.name for e in ui.elements if id(e.handle) not in live]
+    assert stale == [], "declared handles the server no longer holds"
+
+
 def _listens(port: int) -> bool:
     with socket.socket() as s:
         s.settimeout(2)
@@ -182,17 +217,14 @@ def test_page_is_served_and_port_is_freed_on_stop() -> None:
         again.stop()
 
 
-def test_binding_beyond_loopback_warns() -> None:
+def test_binding_beyond_loopback_warns(make_demo: Callable[..., RunningDemo]) -> None:
     out = io.StringIO()
-    demo = start_demo(host="0.0.0.0", port=free_port(), out=out)
-    try:
-        assert "anyone" in out.getvalue() and "127.0.0.1" in out.getvalue()
-        assert demo.url.startswith("http://127.0.0.1:")
-    finally:
-        demo.stop()
-    quiet = io.StringIO()
-    demo = start_demo(host="127.0.0.1", port=free_port(), out=quiet)
+    demo = make_demo(host="0.0.0.0", out=out)
+    assert "anyone" in out.getvalue() and "127.0.0.1" in out.getvalue()
+    assert demo.url.startswith("http://127.0.0.1:")
     demo.stop()
+    quiet = io.StringIO()
+    make_demo(host="127.0.0.1", out=quiet).stop()
     assert quiet.getvalue() == ""
 
 
@@ -203,7 +235,7 @@ def test_gui_has_the_controls(rig: Rig) -> None:
     assert tuple(ui.speed_dropdown.options) == tuple(SPEED_OPTIONS)
     assert sorted(SPEED_OPTIONS.values()) == [0.25, 0.5, 1.0, 2.0]
     assert (ui.deformability_slider.min, ui.deformability_slider.max) == (0.0, 1.0)
-    client = connect(rig.server, keep=None)  # returns once the whole initial state is in
+    client = rig.client()  # returns once the whole initial state is in
     try:
         labels = {
             str(m.get("props", {}).get("label"))
@@ -238,6 +270,51 @@ def test_gui_has_the_controls(rig: Rig) -> None:
     )
     assert kinds["GuiUplotMessage"] == 2  # alpha and |F_H|
     assert kinds["GuiMarkdownMessage"] >= 2  # status line and help
+
+
+def test_panel_commands_go_to_the_session_the_ui_holds_when_they_fire(rig: Rig) -> None:
+    """The study swaps ``ui.session`` for a proxy after the panel is built: every widget's
+    command must reach the proxy, none the session it was built with."""
+    ui, real = rig.ui, rig.session
+    sent: list[cmd.Command] = []
+
+    class Proxy:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(real, name)
+
+        def submit(self, command: cmd.Command) -> None:
+            sent.append(command)
+
+    ui.session = Proxy()  # type: ignore[assignment]
+    try:
+        ui.object_dropdown.value = "rope"  # server side: the callbacks run right here
+        ui.deformability_slider.value = 0.7
+        ui.controller_dropdown.value = "admittance"
+        ui.mass_slider.value = 10.0
+        ui.window_slider.value = 0.5
+        ui.k_trans_slider.value = 2.0
+        ui.arm_stiffness_slider.value = 800.0
+        ui.mocap_slider.value = 100.0
+        for button in (ui.reset_button, ui.tare_button, ui.pause_button):
+            button.value = True
+    finally:
+        ui.session = real
+    kinds = {type(c) for c in sent}
+    assert kinds == {
+        cmd.SetObject,
+        cmd.SetDeformability,
+        cmd.SetController,
+        cmd.SetAdmittance,
+        cmd.SetReference,
+        cmd.SetTrackingGain,
+        cmd.SetHumanArm,
+        cmd.SetMocap,
+        cmd.Reset,
+        cmd.Tare,
+        cmd.SetPaused,
+    }
+    rig.run(0.01)
+    assert real.latest().controller != "admittance"  # nothing reached the real session
 
 
 def test_panel_commands_reach_the_session(rig: Rig) -> None:
@@ -277,7 +354,7 @@ def test_object_dropdown_switches_the_object_within_half_a_second(rig: Rig, sour
     assert before.object_name == "partial"
     joints = [j for j in range(s.model.njnt) if str(s.model.joint(j).name).startswith("obj_j")]
     k_before = s.model.jnt_stiffness[joints].copy()
-    client = connect(rig.server, keep=None) if source == "client" else None
+    client = rig.client() if source == "client" else None
     # The 0.5 s run from when the UI hands the command to the session: a client's update
     # sets the dropdown's value first and runs its callback later, in viser's thread pool.
     submitted = threading.Event()
@@ -322,7 +399,7 @@ def test_gizmo_drag_half_a_metre_away_makes_the_robot_follow(rigid_rig: Rig) -> 
     s = rig.session
     before = s.latest()
     start = before.p_world_target.copy()
-    client = connect(rig.server, keep=None)
+    client = rig.client()
     try:
         client.drag(start, "start")
         n = 40  # 20 Hz, like the browser's throttled drag messages
@@ -363,24 +440,17 @@ def test_gizmo_follows_the_session_when_nobody_drags(rig: Rig) -> None:
 
 def test_bad_browser_input_does_not_crash(rig: Rig) -> None:
     s, ui = rig.session, rig.ui
-    client = connect(rig.server, keep=None)
+    client = rig.client()
     try:
         for bad in ([math.nan, 0.0, 1.0], [math.inf, 0.0, 0.0], [1e9, -1e9, 1e9]):
             client.drag(np.array(bad))
-            wait_until(
-                lambda bad=bad: np.array_equal(
-                    np.asarray(ui.gizmo.position), np.asarray(bad), equal_nan=True
-                ),
-                what="the bad update to arrive",
-            )
+            wait_until(lambda bad=bad: rig.gizmo_at(bad), what="the bad update to arrive")
             rig.run(0.05)
         client.set_gui(ui.object_dropdown, "no-such-object")
-
-        def object_rejected() -> bool:  # the callback runs in viser's thread pool
-            rig.run(0.002)
-            return any(n.startswith("rejected SetObject") for n in s.latest().notices)
-
-        wait_until(object_rejected, what="the unknown object to be rejected")
+        rig.step_until(  # the callback runs in viser's thread pool
+            lambda: any(n.startswith("rejected SetObject") for n in s.latest().notices),
+            what="the unknown object to be rejected",
+        )
         rig.run(0.1)
     finally:
         client.close()
@@ -392,47 +462,54 @@ def test_bad_browser_input_does_not_crash(rig: Rig) -> None:
 
 
 # ------------------------------------------------------------------------ the running demo
-def test_two_websocket_clients_both_receive_scene_updates() -> None:
+def test_the_rerun_folder_is_declared_too(rig: Rig, tmp_path: Path) -> None:
+    """The rerun panel adds its folder to the demo panel's declarations (control state)."""
+    panel = attach_telemetry(rig, TelemetryParams(live="off", recordings_dir=str(tmp_path)))
+    try:
+        assert _undeclared(rig.ui) == []
+        rerun = [e for e in rig.ui.elements if e.name.startswith("rerun/")]
+        handles = (panel.live, panel.link, panel.record, panel.status)
+        assert {id(e.handle) for e in rerun} >= {id(h) for h in handles}
+        assert all(e.reveals is Reveals.CONTROL_STATE for e in rerun)
+    finally:
+        panel.telemetry.close()
+
+
+def test_two_websocket_clients_both_receive_scene_updates(
+    make_demo: Callable[..., RunningDemo], ws_connect: Callable[..., ViserClient]
+) -> None:
     """Full stack (runner + render thread): both clients get the live scene, and a drag in
     one moves the gizmo in the other."""
-    demo = start_demo(host="127.0.0.1", port=free_port())
-    a = b = None
-    try:
-        a, b = connect(demo.server, keep=None), connect(demo.server, keep=None)
-        wait_until(
-            lambda: (
-                _scene_updates(a.snapshot(), "/mj/") > 10
-                and _scene_updates(b.snapshot(), "/mj/") > 10
-            ),
-            timeout_s=60,
-            what="scene updates on both clients",
-        )
-        labels_a = _scene_updates(a.snapshot(), "/labels/")
-        assert labels_a > 0
-        target = demo.session.latest().p_world_target + np.array([0.0, 0.05, 0.0])
-        a.drag(target, "start")
-        a.drag(target)
-        a.drag(target, "end")
+    demo = make_demo(host="127.0.0.1")
+    a, b = ws_connect(demo.server), ws_connect(demo.server)
+    wait_until(
+        lambda: (
+            _scene_updates(a.snapshot(), "/mj/") > 10 and _scene_updates(b.snapshot(), "/mj/") > 10
+        ),
+        timeout_s=60,
+        what="scene updates on both clients",
+    )
+    labels_a = _scene_updates(a.snapshot(), "/labels/")
+    assert labels_a > 0
+    target = demo.session.latest().p_world_target + np.array([0.0, 0.05, 0.0])
+    a.drag(target, "start")
+    a.drag(target)
+    a.drag(target, "end")
 
-        def b_saw_gizmo_move() -> bool:
-            for m in b.snapshot():
-                if (
-                    m.get("type") == "SetPositionMessage"
-                    and m.get("name") == GIZMO
-                    and np.allclose(m["position"], target, atol=1e-6)
-                ):
-                    return True
-            return False
+    def b_saw_gizmo_move() -> bool:
+        for m in b.snapshot():
+            if (
+                m.get("type") == "SetPositionMessage"
+                and m.get("name") == GIZMO
+                and np.allclose(m["position"], target, atol=1e-6)
+            ):
+                return True
+        return False
 
-        wait_until(b_saw_gizmo_move, timeout_s=30, what="client b to see a's drag")
-        wait_until(
-            lambda: np.allclose(demo.session.latest().p_world_target, target, atol=1e-6),
-            timeout_s=30,
-            what="the session to take the dragged target",
-        )
-        assert demo.ui.frame_errors == 0
-    finally:
-        for c in (a, b):
-            if c is not None:
-                c.close()
-        demo.stop()
+    wait_until(b_saw_gizmo_move, timeout_s=30, what="client b to see a's drag")
+    wait_until(
+        lambda: np.allclose(demo.session.latest().p_world_target, target, atol=1e-6),
+        timeout_s=30,
+        what="the session to take the dragged target",
+    )
+    assert demo.ui.frame_errors == 0

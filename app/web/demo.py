@@ -1,7 +1,7 @@
 """``cocarry demo``: the session, its real-time runner, a viser server and the UI, together.
 
-:func:`start_demo` builds and starts everything and returns a :class:`Demo` handle (tests and
-the screenshot tool use it); :func:`run_demo` does the same, prints the URL and blocks until
+:func:`start_demo` builds and starts everything and returns a :class:`RunningDemo` (tests, the
+tools and the study use it); :func:`run_demo` does the same, prints the URL and blocks until
 Ctrl-C. The server binds 127.0.0.1 unless told otherwise: anyone who can reach the port can
 drive the simulation, so binding another interface prints a warning (here only: the CLI and
 the study demo come through :func:`start_demo`).
@@ -18,17 +18,15 @@ from typing import TYPE_CHECKING, TextIO
 import viser
 
 from ..core import commands as cmd
+from ..core.net import LOOPBACK_HOSTS
 from ..core.runner import SessionRunner
 from ..core.session import Session, SessionParams
 from .panel import DemoUI
 
 if TYPE_CHECKING:
-    from ..telemetry.stream import TelemetryParams
+    from ..telemetry.params import TelemetryParams
 
-__all__ = ["LOOPBACK_HOSTS", "Demo", "demo_url", "run_demo", "start_demo"]
-
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
-"""Hosts that keep the demo on this machine."""
+__all__ = ["RunningDemo", "demo_url", "run_demo", "start_demo"]
 
 
 def demo_url(host: str, port: int) -> str:
@@ -40,7 +38,7 @@ def demo_url(host: str, port: int) -> str:
 
 
 @dataclasses.dataclass
-class Demo:
+class RunningDemo:
     """A running demo: stop it with :meth:`stop` (frees the port)."""
 
     session: Session
@@ -72,7 +70,7 @@ def start_demo(
     speed: float = 1.0,
     render_hz: float = 30.0,
     out: TextIO | None = None,
-) -> Demo:
+) -> RunningDemo:
     """Build the session, runner, server and UI, and start the loops.
 
     Args:
@@ -84,7 +82,7 @@ def start_demo(
         out: Where the non-loopback warning goes (``sys.stderr`` if None).
 
     Returns:
-        The running :class:`Demo`.
+        The :class:`RunningDemo`.
     """
     if host not in LOOPBACK_HOSTS:
         print(
@@ -112,7 +110,7 @@ def start_demo(
         raise
     runner.start()
     ui.start()
-    return Demo(session=session, runner=runner, server=server, ui=ui)
+    return RunningDemo(session=session, runner=runner, server=server, ui=ui)
 
 
 def run_demo(
@@ -139,7 +137,8 @@ def run_demo(
     panel = None
     try:
         if telemetry is not None or record is not None:
-            from ..telemetry.stream import TelemetryError, install_signal_flush
+            from ..telemetry.params import TelemetryError
+            from ..telemetry.signals import install_signal_flush
             from .rerun_panel import attach_telemetry
 
             try:

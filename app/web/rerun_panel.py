@@ -11,31 +11,51 @@ from __future__ import annotations
 import contextlib
 import logging
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import viser
 
-from ..telemetry.stream import Telemetry, TelemetryError, TelemetryParams
+from ..telemetry.params import TelemetryError, TelemetryParams
+from ..telemetry.stream import Telemetry
+from .reveal import Elements, Reveals
 
 __all__ = ["RerunPanel", "attach_telemetry"]
+
+H = TypeVar("H")
 
 _LOG = logging.getLogger(__name__)
 _PANEL_MODES = ("off", "spawn", "serve")
 
 
 class RerunPanel:
-    """GUI handles of the rerun folder, bound to one :class:`Telemetry`."""
+    """GUI handles of the rerun folder, bound to one :class:`Telemetry`.
 
-    def __init__(self, server: viser.ViserServer, telemetry: Telemetry) -> None:
+    With ``elements`` (the demo panel's registry) every handle is declared
+    :attr:`~cocarry.app.web.reveal.Reveals.CONTROL_STATE`: rerun's viewer and recordings show
+    alpha, the velocities and the controller's name.
+    """
+
+    def __init__(
+        self, server: viser.ViserServer, telemetry: Telemetry, elements: Elements | None = None
+    ) -> None:
         self.server = server
         self.telemetry = telemetry
         gui = server.gui
-        with gui.add_folder("Rerun telemetry", expand_by_default=False):
+        declared = Elements() if elements is None else elements
+
+        def add(name: str, handle: H) -> H:
+            return declared.add(f"rerun/{name}", handle, reveals=Reveals.CONTROL_STATE)
+
+        with add("folder", gui.add_folder("Rerun telemetry", expand_by_default=False)):
             mode = telemetry.live_mode if telemetry.live_mode in _PANEL_MODES else "off"
-            self.live = gui.add_dropdown("Live viewer", options=_PANEL_MODES, initial_value=mode)
-            self.link = gui.add_markdown(self._link_text())
-            self.record = gui.add_checkbox("Record .rrd", initial_value=telemetry.recording)
-            self.status = gui.add_markdown(self._status_text())
+            self.live = add(
+                "live", gui.add_dropdown("Live viewer", options=_PANEL_MODES, initial_value=mode)
+            )
+            self.link = add("link", gui.add_markdown(self._link_text()))
+            self.record = add(
+                "record", gui.add_checkbox("Record .rrd", initial_value=telemetry.recording)
+            )
+            self.status = add("status", gui.add_markdown(self._status_text()))
         self.live.on_update(self._on_live)
         self.record.on_update(self._on_record)
 
@@ -83,10 +103,11 @@ class RerunPanel:
 def attach_telemetry(
     demo: Any, params: TelemetryParams | None = None, record: str | Path | None = None
 ) -> RerunPanel:
-    """Start telemetry for ``demo`` (an :class:`web.demo.Demo`) and add its panel folder.
+    """Start telemetry for ``demo`` and add its panel folder.
 
     Args:
-        demo: The running demo.
+        demo: The :class:`~cocarry.app.web.demo.RunningDemo` (its UI's elements declare the
+            folder).
         params: Telemetry parameters (live mode, recordings directory, rates).
         record: Start recording at once: a ``.rrd`` path (CLI ``--record``), or None.
 
@@ -98,7 +119,7 @@ def attach_telemetry(
         if record is not None:
             telemetry.start_recording(path=record)
         telemetry.start()
-        panel = RerunPanel(demo.server, telemetry)
+        panel = RerunPanel(demo.server, telemetry, getattr(demo.ui, "elements", None))
     except BaseException:
         telemetry.close()
         raise

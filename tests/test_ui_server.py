@@ -30,14 +30,13 @@ from conftest import Rig
 
 from cocarry.app.core import commands as cmd
 from cocarry.app.core.session import SessionParams
-from cocarry.app.paper.path import MOVEMENT_NAMES, PathParams, path_waypoints
+from cocarry.app.paper.path import MOVEMENT_NAMES, TRACK_START_M, PathParams, path_waypoints
 from cocarry.app.telemetry.params import TelemetryParams
 from cocarry.app.tools.wsclient import GIZMO, ViserClient, wait_until
 from cocarry.app.web.demo import RunningDemo, start_demo
 from cocarry.app.web.overlays import (
     ALPHA_DEFORMABLE_RGB,
     ALPHA_RIGID_RGB,
-    TRACK_START_M,
     alpha_rgb,
 )
 from cocarry.app.web.panel import CONTROLLER_OPTIONS, OBJECT_OPTIONS, SPEED_OPTIONS, DemoUI

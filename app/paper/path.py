@@ -31,6 +31,7 @@ __all__ = [
     "INTERVAL_NAMES",
     "MOVEMENT_INTERVAL",
     "MOVEMENT_NAMES",
+    "TRACK_START_M",
     "Movement",
     "PathParams",
     "min_jerk",
@@ -42,6 +43,9 @@ INTERVAL_NAMES: tuple[str, ...] = ("lower_lift", "pull", "right", "push", "left"
 """The paper's five intervals, in order (interval k is ``INTERVAL_NAMES[k - 1]``)."""
 MOVEMENT_NAMES: tuple[str, ...] = ("down", "up", "pull", "right", "push", "left")
 """The six sub-movements of the path."""
+TRACK_START_M: tuple[float, float, float] = (2.05, 0.0, 1.0)
+"""Where the demo's track starts and its square closes [m], Shape (3,): the human end of the
+object at the home keyframe; z is the carrying height."""
 MOVEMENT_INTERVAL: tuple[int, ...] = (1, 1, 2, 3, 4, 5)
 """The interval (1..5) of each sub-movement."""
 

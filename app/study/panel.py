@@ -1,70 +1,52 @@
-"""The viser "Study" panel: :class:`cocarry.app.study.mode.StudyMode` in the browser, blind.
+"""The viser "Study" panel: :class:`~cocarry.app.study.mode.StudyMode` in the browser, blind.
 
-:func:`attach_study` puts the panel on a running :class:`cocarry.app.web.demo.Demo` without changing
-:mod:`app.ui`: the panel is a folder at the top of the same server-level GUI (every browser
-sees the same protocol), plus a few scene nodes under ``/study`` (the whole path, the start
-zone, the sub-movement under way and the corner to reach).
-
-Blinding. While a study is attached, the demo's own panel must not tell which controller
-runs, so the panel
-
-* hands :class:`~web.panel.DemoUI` a :class:`BlindSession` instead of the session: its snapshots
-  carry the blind label (``A``/``B``) as the controller, alpha = 0 (the object keeps one colour:
-  the admittance controller's alpha is always 0, the ACI's is not) and ``v_adm = v_d = 0``, and
-  its notices name controllers by their labels; commands that would change the protocol
-  (controller, object, tuning, reset, tare) are dropped, the hand target and pause pass;
-* hides and disables the controller dropdown, whose options become one neutral entry (so not
-  even its hidden value or options name a controller), the object and tuning controls, the
-  status line (it shows alpha), the live charts, the help (it explains the controllers), the
-  velocity arrows and the alpha label in the scene, and runs the simulation at 1× speed.
-
+:func:`attach_study` puts the panel on a running demo
+(:class:`~cocarry.app.web.demo.RunningDemo`): a folder at the top of the same server-level GUI
+(every browser sees the same protocol), plus a few scene nodes under ``/study`` (the whole
+path, the start zone, the sub-movement under way and the corner to reach). While it is attached
+the demo's own panel is blinded (:class:`~cocarry.app.study.blind.Blinding`: everything it
+declares as revealing is hidden, its session is a
+:class:`~cocarry.app.study.blind.BlindSession`) and the simulation runs at 1× speed;
 :meth:`StudyPanel.close` restores all of it.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import logging
 import math
 import os
 import sys
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import viser
 
-from ..core import commands as cmd
 from ..core.session import SessionParams
-from ..core.snapshot import Snapshot
-from .mode import (
+from ..web.demo import RunningDemo, start_demo
+from ..web.panel import DemoUI
+from .blind import Blinding, UndeclaredElementError
+from .mode import StudyMode
+from .protocol import RULES_MARKDOWN, StudyModeParams, blind_text
+from .questionnaire import (
     LIKERT_ANCHORS,
     LIKERT_STATEMENTS,
-    RULES_MARKDOWN,
     TLX_PAIRS,
     TLX_STEP,
     TLX_SUBSCALES,
     QuestionnaireError,
-    StudyMode,
-    StudyModeParams,
-    StudyView,
-    blind_text,
 )
+from .view import StudyView
 
 __all__ = [
-    "BLIND_OPTION",
-    "BLOCKED_COMMANDS",
     "LIKERT_OPTIONS",
     "TLX_OPTIONS",
     "UNANSWERED",
-    "BlindSession",
     "StudyPanel",
     "attach_study",
-    "blind_snapshot",
-    "blind_text",
     "run_study_demo",
 ]
 
@@ -79,97 +61,6 @@ LIKERT_OPTIONS: tuple[str, ...] = (
 """Likert dropdown: unanswered, then ``1 strongly disagree`` … ``7 strongly agree``."""
 TLX_OPTIONS: tuple[str, ...] = (UNANSWERED, *(str(v) for v in range(0, 101, TLX_STEP)))
 """NASA-TLX dropdown: unanswered, then 0, 5, …, 100."""
-BLIND_OPTION = "(hidden during the study)"
-"""The controller dropdown's only option while a study is attached."""
-
-BLOCKED_COMMANDS: tuple[type, ...] = (
-    cmd.SetController,
-    cmd.SetObject,
-    cmd.SetDeformability,
-    cmd.SetAdmittance,
-    cmd.SetReference,
-    cmd.SetTrackingGain,
-    cmd.SetHumanArm,
-    cmd.SetMocap,
-    cmd.Reset,
-    cmd.Tare,
-)
-"""Commands from the demo panel that a :class:`BlindSession` drops (the study sets these)."""
-
-_HIDDEN_HANDLES = (
-    "status",
-    "object_dropdown",
-    "deformability_slider",
-    "controller_dropdown",
-    "reset_button",
-    "tare_button",
-    "speed_dropdown",
-    "arrows_checkbox",
-    "mass_slider",
-    "damping_slider",
-    "window_slider",
-    "eps_number",
-    "k_trans_slider",
-    "k_rot_slider",
-    "arm_stiffness_slider",
-    "arm_damping_slider",
-    "mocap_slider",
-    "alpha_plot",
-    "force_plot",
-)
-_KEPT_FOLDERS = ("Simulation",)  # its Pause button stays; the rest of it is hidden
-
-
-def blind_snapshot(snap: Snapshot, labels: Mapping[str, str]) -> Snapshot:
-    """A snapshot that does not tell the controller: label, alpha 0, no v_adm/v_d, notices
-    with labels instead of names."""
-    zero = np.zeros(3)
-    return dataclasses.replace(
-        snap,
-        controller=labels.get(snap.controller, "?"),
-        alpha=0.0,
-        v_adm=zero,
-        v_d=zero.copy(),
-        notices=tuple(blind_text(n, labels) for n in snap.notices),
-    )
-
-
-class BlindSession:
-    """The session as :class:`~web.panel.DemoUI` sees it during a study (see the module docstring).
-
-    Args:
-        session: The real session.
-        labels: Returns the current ``{controller: label}`` mapping.
-    """
-
-    def __init__(self, session: Any, labels: Callable[[], Mapping[str, str]]) -> None:
-        self.inner = session
-        self._labels = labels
-        self.dropped = 0
-        """Commands dropped so far."""
-
-    @property
-    def model(self) -> Any:
-        """The session's current model (for rendering)."""
-        return self.inner.model
-
-    def submit(self, command: cmd.Command) -> None:
-        """Forward the hand target and pause; drop what would change the protocol."""
-        if isinstance(command, BLOCKED_COMMANDS):
-            self.dropped += 1
-            return
-        self.inner.submit(command)
-
-    def latest(self) -> Snapshot:
-        """The latest snapshot, blinded."""
-        return blind_snapshot(self.inner.latest(), self._labels())
-
-
-@dataclasses.dataclass
-class _Saved:
-    handle: Any
-    visible: bool
-    disabled: bool | None
 
 
 class StudyPanel:
@@ -184,12 +75,15 @@ class StudyPanel:
         owns_study: :meth:`close` also closes ``study``.
 
     :meth:`start` runs the polling thread; tests may call :meth:`refresh` instead.
+
+    Raises:
+        UndeclaredElementError: The demo shows an element its registry does not declare.
     """
 
     def __init__(
         self,
         server: viser.ViserServer,
-        ui: Any,
+        ui: DemoUI,
         study: StudyMode,
         set_speed: Callable[[float], None] | None = None,
         poll_hz: float = 20.0,
@@ -202,7 +96,6 @@ class StudyPanel:
         self.study = study
         self.poll_hz = float(poll_hz)
         self._owns_study = owns_study
-        self._set_speed = set_speed
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
@@ -210,69 +103,20 @@ class StudyPanel:
         self._last_state = ""
         self._error_text = ""
         self.refresh_errors = 0
-        self._saved: list[_Saved] = []
-        self._saved_options: tuple[str, ...] | None = None
-        self._real_session: Any = None
         self._closed = False
-        self._blind()
+        self._blinding = Blinding(server, ui, lambda: self.study.labels)
+        self._real_session = self._blinding.real_session
+        if set_speed is not None:
+            set_speed(1.0)
         self._build_panel()
         self._build_scene()
         self.refresh()
 
-    # ------------------------------------------------------------------ blinding
-    def _hide(self, handle: Any) -> None:
-        if handle is None:
-            return
-        disabled = getattr(handle, "disabled", None) if hasattr(handle, "disabled") else None
-        self._saved.append(_Saved(handle, bool(handle.visible), disabled))
-        handle.visible = False
-        if disabled is not None:
-            with contextlib.suppress(AssertionError, AttributeError):  # button groups
-                handle.disabled = True
-
-    def _demo_folders(self) -> list[Any]:
-        """The demo panel's folders (:attr:`cocarry.app.web.panel.DemoUI.folders`)."""
-        return list(getattr(self.ui, "folders", {}).values())
-
-    def _blind(self) -> None:
-        ui = self.ui
-        self._real_session = ui.session
-        ui.session = BlindSession(self._real_session, lambda: self.study.labels)
-        for folder in self._demo_folders():
-            if folder.label not in _KEPT_FOLDERS:
-                self._hide(folder)
-        for name in _HIDDEN_HANDLES:
-            self._hide(getattr(ui, name, None))
-        self._hide(getattr(ui, "alpha_label", None))
-        dropdown = getattr(ui, "controller_dropdown", None)
-        if dropdown is not None:
-            self._saved_options = tuple(dropdown.options)
-            dropdown.options = (BLIND_OPTION,)  # its value follows: no controller name left
-        arrows = getattr(ui, "arrows_checkbox", None)
-        if arrows is not None:
-            arrows.value = False
-        if self._set_speed is not None:
-            self._set_speed(1.0)
-
-    def _unblind(self) -> None:
-        dropdown = getattr(self.ui, "controller_dropdown", None)
-        if dropdown is not None and self._saved_options is not None:
-            dropdown.options = self._saved_options  # fires a SetController the proxy drops
-        for saved in reversed(self._saved):
-            try:
-                saved.handle.visible = saved.visible
-                if saved.disabled is not None:
-                    saved.handle.disabled = saved.disabled
-            except Exception:  # a handle removed meanwhile
-                _LOG.debug("could not restore a hidden handle", exc_info=True)
-        self._saved.clear()
-        if self._real_session is not None:
-            self.ui.session = self._real_session
-
     # ------------------------------------------------------------------ the panel
     def _build_panel(self) -> None:
+        """The Study folder: message, progress, ID entry, the protocol's buttons, the
+        questionnaire and the experimenter's folder; then the buttons' callbacks."""
         gui = self.server.gui
-        p = self.study.params
         self.folder = gui.add_folder("Study", order=-1000.0)
         with self.folder:
             self.message = gui.add_markdown("…")
@@ -290,36 +134,7 @@ class StudyPanel:
             self.next_button = gui.add_button("Next trial", visible=False)
             self.q_folder = gui.add_folder("Questionnaire", visible=False)
             with self.q_folder:
-                self.q_intro = gui.add_markdown("")
-                gui.add_markdown(
-                    "**Part 1.** How much do you agree? (1 strongly disagree … 7 strongly agree)"
-                )
-                self.likert: list[Any] = []
-                for i, statement in enumerate(LIKERT_STATEMENTS, start=1):
-                    gui.add_markdown(f"**Q{i}.** {statement}")
-                    self.likert.append(
-                        gui.add_dropdown(f"Q{i}", LIKERT_OPTIONS, initial_value=UNANSWERED)
-                    )
-                gui.add_markdown(
-                    "**Part 2. NASA-TLX.** Rate 0 … 100 (steps of 5) for the runs you just did."
-                )
-                self.tlx: list[Any] = []
-                for _key, title, question in TLX_SUBSCALES:
-                    gui.add_markdown(f"**{title}.** {question}")
-                    self.tlx.append(gui.add_dropdown(title, TLX_OPTIONS, initial_value=UNANSWERED))
-                self.pairs: list[Any] = []
-                if p.tlx_weighting:
-                    gui.add_markdown(
-                        "**Part 3.** For each pair: which one contributed more to the workload?"
-                    )
-                    for n, (a, b) in enumerate(TLX_PAIRS, start=1):
-                        ta, tb = TLX_SUBSCALES[a][1], TLX_SUBSCALES[b][1]
-                        short = f"{n}. {ta.split()[0]} or {tb.split()[0]}"
-                        self.pairs.append(
-                            gui.add_dropdown(short, (UNANSWERED, ta, tb), initial_value=UNANSWERED)
-                        )
-                self.q_error_md = gui.add_markdown("", visible=False)  # next to Submit
-                self.submit_button = gui.add_button("Submit", icon=viser.Icon.CHECK)
+                self._build_questionnaire()
             with gui.add_folder("Experimenter", expand_by_default=False):
                 self.status_md = gui.add_markdown("")
                 self.abort_button = gui.add_button(
@@ -335,6 +150,38 @@ class StudyPanel:
         self.submit_button.on_click(self._guarded(self._on_submit))
         self.abort_button.on_click(self._guarded(lambda: self.study.abort_trial()))
         self.end_button.on_click(self._guarded(lambda: self.study.end_participant()))
+
+    def _build_questionnaire(self) -> None:
+        """Likert Q1-Q10, the six TLX ratings, the 15 TLX pairs (if asked), Submit."""
+        gui = self.server.gui
+        self.q_intro = gui.add_markdown("")
+        gui.add_markdown(
+            "**Part 1.** How much do you agree? (1 strongly disagree … 7 strongly agree)"
+        )
+        self.likert: list[Any] = []
+        for i, statement in enumerate(LIKERT_STATEMENTS, start=1):
+            gui.add_markdown(f"**Q{i}.** {statement}")
+            self.likert.append(gui.add_dropdown(f"Q{i}", LIKERT_OPTIONS, initial_value=UNANSWERED))
+        gui.add_markdown(
+            "**Part 2. NASA-TLX.** Rate 0 … 100 (steps of 5) for the runs you just did."
+        )
+        self.tlx: list[Any] = []
+        for _key, title, question in TLX_SUBSCALES:
+            gui.add_markdown(f"**{title}.** {question}")
+            self.tlx.append(gui.add_dropdown(title, TLX_OPTIONS, initial_value=UNANSWERED))
+        self.pairs: list[Any] = []
+        if self.study.params.tlx_weighting:
+            gui.add_markdown(
+                "**Part 3.** For each pair: which one contributed more to the workload?"
+            )
+            for n, (a, b) in enumerate(TLX_PAIRS, start=1):
+                ta, tb = TLX_SUBSCALES[a][1], TLX_SUBSCALES[b][1]
+                short = f"{n}. {ta.split()[0]} or {tb.split()[0]}"
+                self.pairs.append(
+                    gui.add_dropdown(short, (UNANSWERED, ta, tb), initial_value=UNANSWERED)
+                )
+        self.q_error_md = gui.add_markdown("", visible=False)  # next to Submit
+        self.submit_button = gui.add_button("Submit", icon=viser.Icon.CHECK)
 
     def _guarded(self, fn: Callable[[], None]) -> Callable[[Any], None]:
         """A click callback: run ``fn``, show a refusal in the panel, never raise into viser."""
@@ -424,6 +271,7 @@ class StudyPanel:
             return view
 
     def _render(self, v: StudyView) -> None:
+        """Show ``v``: message and progress, the last refusal, the buttons, status, scene."""
         s = v.state
         if s != self._last_state:
             self._error_text = ""
@@ -431,6 +279,19 @@ class StudyPanel:
                 self._reset_questionnaire()
         self._last_state = s
         self._set(self.message, "content", v.message)
+        self._render_progress(v)
+        error = self._error_text
+        self._set(self.error_md, "content", error)
+        self._set(self.error_md, "visible", bool(error))
+        self._set(self.q_error_md, "content", error)
+        self._set(self.q_error_md, "visible", bool(error) and s == "questionnaire")
+        self._render_buttons(v)
+        self._render_status(v)
+        self._render_scene(v)
+
+    def _render_progress(self, v: StudyView) -> None:
+        """The progress bar during a run; progress, time, interval and tilt while running."""
+        s = v.state
         run = s in ("ready", "running", "after_trial", "after_familiarisation")
         self._set(self.progress_bar, "visible", run)
         self._set(self.progress_bar, "value", round(100.0 * min(1.0, max(0.0, v.progress)), 1))
@@ -444,11 +305,10 @@ class StudyPanel:
                 detail += f" · object {mark} ({100 * v.tilt_m:.1f} cm)"
         self._set(self.detail, "content", detail)
         self._set(self.detail, "visible", bool(detail))
-        error = self._error_text
-        self._set(self.error_md, "content", error)
-        self._set(self.error_md, "visible", bool(error))
-        self._set(self.q_error_md, "content", error)
-        self._set(self.q_error_md, "visible", bool(error) and s == "questionnaire")
+
+    def _render_buttons(self, v: StudyView) -> None:
+        """Only the inputs the current state accepts are shown (or enabled)."""
+        s = v.state
         self._set(self.id_text, "visible", s in ("idle", "finished"))
         self._set(self.begin_button, "visible", s in ("idle", "finished"))
         self._set(self.rules_md, "visible", s == "rules")
@@ -461,15 +321,16 @@ class StudyPanel:
             self._set(self.q_intro, "content", f"About robot **{v.label}**.")
         self._set(self.abort_button, "disabled", s not in ("arming", "ready", "running"))
         self._set(self.end_button, "disabled", s in ("idle", "finished"))
-        snap = self._real_session.latest() if self._real_session is not None else None
-        if snap is not None:
-            safety = snap.safety_state + (f" ({snap.safety_reason})" if snap.safety_reason else "")
-            status = (
-                f"participant {v.participant or '-'} · {v.trials_done}/{v.n_trials} trials · "
-                f"RTF {snap.rtf:.2f} · safety {blind_text(safety, self.study.labels)}"
-            )
-            self._set(self.status_md, "content", status)
-        self._render_scene(v)
+
+    def _render_status(self, v: StudyView) -> None:
+        """The experimenter's line: participant, trials done, real-time factor, safety."""
+        snap = self._real_session.latest()
+        safety = snap.safety_state + (f" ({snap.safety_reason})" if snap.safety_reason else "")
+        status = (
+            f"participant {v.participant or '-'} · {v.trials_done}/{v.n_trials} trials · "
+            f"RTF {snap.rtf:.2f} · safety {blind_text(safety, self.study.labels)}"
+        )
+        self._set(self.status_md, "content", status)
 
     def _render_scene(self, v: StudyView) -> None:
         have = len(v.waypoints) == 7
@@ -522,7 +383,7 @@ class StudyPanel:
             for node in (self.path_line, self.segment_line, self.start_zone, self.corner):
                 node.remove()
             self.folder.remove()
-            self._unblind()
+            self._blinding.undo()
         if self._owns_study:
             self.study.close()
 
@@ -531,9 +392,9 @@ _MISSING = object()
 
 
 def attach_study(
-    demo: Any, directory: str | os.PathLike[str], params: StudyModeParams | None = None
+    demo: RunningDemo, directory: str | os.PathLike[str], params: StudyModeParams | None = None
 ) -> StudyPanel:
-    """Run the study protocol on a running :class:`cocarry.app.web.demo.Demo` (started panel).
+    """Run the study protocol on a running demo, with a started panel.
 
     Args:
         demo: The demo (``.session``, ``.server``, ``.ui``, ``.runner``).
@@ -544,12 +405,11 @@ def attach_study(
         The :class:`StudyPanel`; ``close()`` detaches it and closes the study.
     """
     study = StudyMode(demo.session, directory, params)
-    runner = getattr(demo, "runner", None)
     panel = StudyPanel(
         demo.server,
         demo.ui,
         study,
-        set_speed=runner.set_speed if runner is not None else None,
+        set_speed=demo.runner.set_speed,
         owns_study=True,
     )
     return panel.start()
@@ -563,9 +423,8 @@ def run_study_demo(
     study: StudyModeParams | None = None,
     render_hz: float = 30.0,
 ) -> int:
-    """``cocarry demo --study DIR``: the demo with the study panel, until Ctrl-C (status 0)."""
-    from ..web.demo import start_demo
-
+    """``cocarry demo --study DIR``: the demo with the study panel, until Ctrl-C (status 0;
+    2 when the demo shows an element the study cannot blind)."""
     p = StudyModeParams() if study is None else study
     session_params = SessionParams() if params is None else params
     session_params = dataclasses.replace(session_params, object=p.object)
@@ -582,6 +441,9 @@ def run_study_demo(
             if not demo.runner.running:  # pragma: no cover - the runner never dies by design
                 print("cocarry demo --study: the control loop stopped", file=sys.stderr)
                 return 1
+    except UndeclaredElementError as error:
+        print(f"cocarry demo --study: {error}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("\ncocarry demo --study: stopping (finished runs are on disk)", flush=True)
     finally:

@@ -38,9 +38,9 @@ __all__ = [
 ]
 
 ALPHA_RIGID_RGB = (40, 110, 230)
-"""The object's colour at alpha 0 (the viser UI's rigid blue)."""
+"""The object's colour at alpha 0 (rigid blue), in rerun and in the viser scene."""
 ALPHA_DEFORMABLE_RGB = (245, 140, 20)
-"""The object's colour at alpha 1 (the viser UI's deformable orange)."""
+"""The object's colour at alpha 1 (deformable orange), in rerun and in the viser scene."""
 
 
 # ------------------------------------------------------------------------------ colours

@@ -36,7 +36,7 @@ from rerun.recording_stream import RecordingStream
 
 from ..core.snapshot import SessionLike, Snapshot
 from ..core.steplog import COLUMN
-from ..paper.path import PathParams, path_waypoints
+from ..paper.path import TRACK_START_M, PathParams, path_waypoints
 from . import blueprint as bp
 from .columns import Columns, extend, scalar_columns, scalar_layout
 from .events import notice_level, send_events
@@ -47,13 +47,10 @@ from .recordings import check_space, new_recording_file
 from .scene import send_shapes, send_static
 from .viewer import ServedViewer
 
-__all__ = ["DEFAULT_TRACK_START_M", "Telemetry"]
+__all__ = ["Telemetry"]
 
 _LOG = logging.getLogger(__name__)
 
-DEFAULT_TRACK_START_M = (2.05, 0.0, 1.0)
-"""Where the track starts when none is given [m]: the hand's home in the default world (the
-start of the demo panel's track)."""
 _SPACE_CHECK_S = 2.0
 """Time between two free-space checks of a recording's disk [s, wall]."""
 
@@ -65,7 +62,7 @@ class Telemetry:
         session: The session (reads :attr:`log`, :meth:`latest`, :attr:`model`).
         params: Telemetry parameters; ``params.live`` is started at once.
         track_points: Polyline of the paper's path [m], Shape (n, 3); None: the path's corners
-            (:func:`~cocarry.app.paper.path.path_waypoints`) from :data:`DEFAULT_TRACK_START_M`.
+            (:func:`~cocarry.app.paper.path.path_waypoints`) from :data:`TRACK_START_M`.
         on_error: Called (from the telemetry thread) with a message when an output fails
             after it started (e.g. the UI shows it as a notification).
 
@@ -95,7 +92,7 @@ class Telemetry:
         self._scalar_every = max(1, round(1.0 / (p.scalar_rate_hz * self._dt)))
         self._pose_every = max(1, round(1.0 / (p.pose_rate_hz * self._dt)))
         self._track = (
-            path_waypoints(DEFAULT_TRACK_START_M, PathParams())
+            path_waypoints(TRACK_START_M, PathParams())
             if track_points is None
             else np.asarray(track_points)
         )

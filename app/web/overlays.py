@@ -22,14 +22,14 @@ import numpy as np
 import viser
 
 from ..core.snapshot import Snapshot
-from ..paper.path import MOVEMENT_NAMES, PathParams, path_waypoints
+from ..paper.path import MOVEMENT_NAMES, TRACK_START_M, PathParams, path_waypoints
+from ..telemetry.columns import ALPHA_DEFORMABLE_RGB, ALPHA_RIGID_RGB
 from .reveal import Elements, Reveals
 
 __all__ = [
     "ALPHA_DEFORMABLE_RGB",
     "ALPHA_MID_RGB",
     "ALPHA_RIGID_RGB",
-    "TRACK_START_M",
     "Overlays",
     "add_ground",
     "add_group",
@@ -39,16 +39,9 @@ __all__ = [
     "as_xyz",
 ]
 
-ALPHA_RIGID_RGB = (40, 110, 230)
-"""Object colour at alpha = 0 (rigid)."""
-ALPHA_DEFORMABLE_RGB = (245, 140, 20)
-"""Object colour at alpha = 1 (deformable)."""
 ALPHA_MID_RGB = (150, 80, 210)
 """Object colour at alpha = 0.5 (violet)."""
 
-TRACK_START_M = (2.05, 0.0, 1.0)
-"""Where the drawn track starts and its square closes [m], Shape (3,): the object's human end
-at home; z is the carrying height."""
 
 _FORCE_SCALE_M_N = 0.02
 """Length of the F_H arrow per newton [m/N] (10 N -> 0.2 m), clipped at 1 m."""

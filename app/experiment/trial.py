@@ -182,31 +182,31 @@ def _summary_line(result: TrialResult) -> str:
 
 
 class _Recorder:
-    """``--record``: a rerun recording of the trial (:mod:`app.telemetry`), started at the
-    first step (the session is built inside :func:`run_trial`)."""
+    """``--record``: the trial's :class:`~cocarry.app.telemetry.run_recorder.RunRecorder`,
+    started at the first step (the session is built inside :func:`run_trial`)."""
 
     def __init__(self, file: Path, path: PathParams, plane_offset_m: float) -> None:
         from ..telemetry.params import TelemetryError  # ImportError: not available
-        from ..telemetry.stream import Telemetry
+        from ..telemetry.run_recorder import RunRecorder
 
-        self._telemetry_cls, self._error_cls = Telemetry, TelemetryError
+        self._recorder_cls, self._error_cls = RunRecorder, TelemetryError
         self.file, self.path, self.plane_offset_m = file, path, plane_offset_m
-        self.telemetry: Any = None
+        self.recorder: Any = None
 
     def __call__(self, session: Session) -> None:
-        if self.telemetry is None:
+        if self.recorder is None:
             start = session.world.human_target
             track = path_waypoints(start, self.path, float(start[2]) + self.plane_offset_m)
+            self.recorder = self._recorder_cls(session, track)
             try:
-                self.telemetry = self._telemetry_cls(session, track_points=track)
-                self.telemetry.start_recording(path=self.file)
+                self.recorder.start(self.file)
             except self._error_cls as error:
                 raise RuntimeError(f"cannot record to {self.file}: {error}") from error
-        self.telemetry.on_step(session)
+        self.recorder.on_step()
 
     def close(self) -> None:
-        if self.telemetry is not None:
-            self.telemetry.close()
+        if self.recorder is not None:
+            self.recorder.stop()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -59,48 +59,33 @@ PROTECTIVE_STOP = 2.0
 
 
 class _Recorder:
-    """One rerun recording per run, driven from :meth:`StudyMode.poll` (on sim time).
-
-    Each run gets a fresh :class:`~cocarry.app.telemetry.stream.Telemetry` (it starts reading
-    the step log where the log is now, so a file holds its run only) that is closed with the
-    file.
-    """
+    """The study's :class:`~cocarry.app.telemetry.run_recorder.RunRecorder`, one file per run,
+    driven from :meth:`StudyMode.poll` on simulated time. A file that cannot be opened or
+    closed is logged and shown (:attr:`error`); the study goes on without it."""
 
     def __init__(self, session: SessionLike, track: np.ndarray) -> None:
-        self.session = session
-        self.track = track
-        self.telemetry: Any = None
+        from ..telemetry.run_recorder import RunRecorder  # rerun only once a run records
+
+        self.recorder = RunRecorder(session, track)
         self.error = ""
 
     def start(self, path: Path) -> Path | None:
-        self.stop()
         try:
-            from ..telemetry.params import TelemetryParams
-            from ..telemetry.stream import Telemetry
-
-            self.telemetry = Telemetry(
-                self.session, TelemetryParams(live="off"), track_points=self.track
-            )
-            return self.telemetry.start_recording(path=path)
+            return self.recorder.start(path)
         except Exception as error:  # rerun missing, disk full: the study goes on without
             _LOG.warning("study: no recording %s: %s", path, error)
             self.error = f"no recording for this run ({type(error).__name__}; see the log)"
-            self.stop()
             return None
 
     def pump(self, t_s: float) -> None:
-        if self.telemetry is not None and self.telemetry.recording:
-            self.telemetry.capture()
-            self.telemetry.send(t_s)
+        self.recorder.pump(t_s)
 
     def stop(self) -> None:
-        telemetry, self.telemetry = self.telemetry, None
-        if telemetry is not None:
-            try:
-                telemetry.close()
-            except Exception as error:
-                _LOG.warning("study: recording not closed cleanly: %s", error)
-                self.error = "the last recording was not closed cleanly (see the log)"
+        try:
+            self.recorder.stop()
+        except Exception as error:
+            _LOG.warning("study: recording not closed cleanly: %s", error)
+            self.error = "the last recording was not closed cleanly (see the log)"
 
     def close(self) -> None:
         self.stop()

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from cocarry.app.core.commands import SetHandTarget
-from cocarry.app.core.session import Session, SessionParams
+from cocarry.app.core.params import SessionParams
+from cocarry.app.core.session import Session
 from cocarry.app.core.steplog import COLUMN
 
 MOVE_M = 0.5

@@ -257,7 +257,8 @@ def test_killed_process_leaves_a_loadable_file(tmp_path: Path, signum: int) -> N
     script = textwrap.dedent(
         f"""
         import numpy as np
-        from cocarry.app.core.session import Session, SessionParams
+        from cocarry.app.core.session import Session
+        from cocarry.app.core.params import SessionParams
         from cocarry.app.telemetry.params import TelemetryParams
         from cocarry.app.telemetry.signals import install_signal_flush
         from cocarry.app.telemetry.stream import Telemetry

@@ -29,7 +29,7 @@ import viser
 from conftest import Rig
 
 from cocarry.app.core import commands as cmd
-from cocarry.app.core.session import SessionParams
+from cocarry.app.core.params import SessionParams
 from cocarry.app.paper.path import MOVEMENT_NAMES, TRACK_START_M, PathParams, path_waypoints
 from cocarry.app.telemetry.params import TelemetryParams
 from cocarry.app.tools.wsclient import GIZMO, ViserClient, wait_until

@@ -2,22 +2,20 @@
 ``bench``, ``soak``.
 
 Every flag comes from a frozen dataclass: the subcommand's own fields plus the nested
-:class:`~cocarry.app.core.session.SessionParams` (``--object``, ``--controller`` and
+:class:`~cocarry.app.core.params.SessionParams` (``--object``, ``--controller`` and
 ``--session.<group>.<param>`` for every control-law parameter, with the paper's defaults).
-Subcommands whose module has not landed yet exit with status 2 and say so.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import tyro
 
-from .core.session import SessionParams
+from .core.params import SessionParams
 from .study.protocol import StudyModeParams
 
 __all__ = ["Demo", "main"]
@@ -89,44 +87,23 @@ class Demo:
         )
 
 
-def _optional(module: str, name: str) -> Any:
-    """The subcommand class ``module.name``, or None while that module does not exist."""
-    try:
-        return getattr(importlib.import_module(module), name)
-    except ModuleNotFoundError as error:
-        if error.name != module:
-            raise
-        return None
-
-
-def _not_yet(sub: str) -> Any:
-    """A placeholder subcommand that says it is not implemented and exits with status 2."""
-
-    def run(self: Any) -> int:
-        del self
-        print(f"cocarry {sub}: not implemented yet", file=sys.stderr)
-        return 2
-
-    return dataclasses.make_dataclass(
-        f"NotYet{sub.title()}",
-        [],
-        frozen=True,
-        namespace={"run": run, "__doc__": f"({sub}: not implemented yet)"},
-    )
-
-
 def _commands() -> dict[str, Any]:
-    commands: dict[str, Any] = {"demo": Demo}
-    for sub, module, name in (
-        ("trial", "cocarry.app.experiment.trial", "Trial"),
-        ("study", "cocarry.app.experiment.batch", "Study"),
-        ("study-report", "cocarry.app.study.report", "StudyReport"),
-        ("bench", "cocarry.app.tools.bench.command", "Bench"),
-        ("soak", "cocarry.app.tools.soak.command", "Soak"),
-    ):
-        cls = _optional(module, name)
-        commands[sub] = _not_yet(sub) if cls is None else cls
-    return commands
+    """The subcommands by name (imported here, so ``cocarry demo`` loads only what it needs
+    before parsing)."""
+    from .experiment.batch import Study
+    from .experiment.trial import Trial
+    from .study.report import StudyReport
+    from .tools.bench.command import Bench
+    from .tools.soak.command import Soak
+
+    return {
+        "demo": Demo,
+        "trial": Trial,
+        "study": Study,
+        "study-report": StudyReport,
+        "bench": Bench,
+        "soak": Soak,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,7 +17,7 @@ from ...scenes.human import HumanArmParams
 from ...scenes.mocap import MocapParams
 from ...scenes.objects import PRESET_NAMES
 
-__all__ = ["SessionParams", "WorkspaceBox"]
+__all__ = ["SessionParams", "WorkspaceBox", "check_controller", "check_object"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,15 +84,8 @@ class SessionParams:
     divergence_speed: float = 1000.0
 
     def __post_init__(self) -> None:
-        if self.object not in PRESET_NAMES:
-            raise ValueError(
-                f"unknown object {self.object!r}; valid objects: {', '.join(PRESET_NAMES)}"
-            )
-        if self.controller not in CONTROLLER_NAMES:
-            raise ValueError(
-                f"unknown controller {self.controller!r}; "
-                f"valid controllers: {', '.join(CONTROLLER_NAMES)}"
-            )
+        check_object(self.object)
+        check_controller(self.controller)
         if not (0.0005 <= self.control_dt_s <= 0.02):
             raise ValueError(f"control_dt_s must be in [0.0005, 0.02] s, got {self.control_dt_s}")
         if not (self.settle_s >= 0 and self.tare_average_s > 0 and self.retare_settle_s >= 0):
@@ -101,3 +94,17 @@ class SessionParams:
             raise ValueError(
                 f"divergence_speed must be in (0, inf) [m/s, rad/s], got {self.divergence_speed}"
             )
+
+
+def check_object(name: str) -> None:
+    """Raise ValueError, listing the valid presets, unless ``name`` is an object preset."""
+    if name not in PRESET_NAMES:
+        raise ValueError(f"unknown object {name!r}; valid objects: {', '.join(PRESET_NAMES)}")
+
+
+def check_controller(name: str) -> None:
+    """Raise ValueError, listing the valid names, unless ``name`` is a controller."""
+    if name not in CONTROLLER_NAMES:
+        raise ValueError(
+            f"unknown controller {name!r}; valid controllers: {', '.join(CONTROLLER_NAMES)}"
+        )

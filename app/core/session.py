@@ -46,7 +46,7 @@ from .steplog import COLUMN, StepLog
 from .tare import RuntimeTare
 from .watchdog import AutoReset, DivergenceWatch
 
-__all__ = ["Session", "SessionParams"]  # SessionParams (core.params): the constructor argument
+__all__ = ["Session"]
 
 _SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 3.0}
 _STOP_STATES = ("protective_stop", "qp_failed")

@@ -28,9 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ...controllers.aci import CONTROLLER_NAMES
-from ...scenes.objects import PRESET_NAMES
 from ..core.jsonfile import write_json
+from ..core.params import check_controller, check_object
 from ..paper.path import INTERVAL_NAMES, PathParams
 from .files import TrialResult, write_trial
 from .report import summary_markdown, write_figures
@@ -308,17 +307,13 @@ class Study:
 
     def __post_init__(self) -> None:
         for o in self.objects:
-            if o not in PRESET_NAMES:
-                raise ValueError(f"unknown object {o!r}; valid objects: {', '.join(PRESET_NAMES)}")
+            check_object(o)
         if not self.objects:
             raise ValueError("objects must name at least one preset")
         if not self.controllers or len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be distinct and non-empty, got {self.controllers}")
         for c in self.controllers:
-            if c not in CONTROLLER_NAMES:
-                raise ValueError(
-                    f"unknown controller {c!r}; valid controllers: {', '.join(CONTROLLER_NAMES)}"
-                )
+            check_controller(c)
         if not (self.subjects >= 1 and self.reps >= 1 and self.workers >= 0):
             raise ValueError(
                 f"need subjects >= 1, reps >= 1, workers >= 0; got {self.subjects}, "

@@ -20,9 +20,8 @@ from typing import Annotated, Any
 
 import tyro
 
-from ...controllers.aci import CONTROLLER_NAMES
-from ...scenes.objects import PRESET_NAMES
-from ..core.session import Session, SessionParams
+from ..core.params import SessionParams, check_controller, check_object
+from ..core.session import Session
 from ..paper.metrics import step_rows_metrics, step_rows_moving_alpha
 from ..paper.path import PathParams, path_waypoints
 from .files import TrialResult, write_trial
@@ -105,12 +104,8 @@ def run_trial(
 
 def _check_choices(object: str, controller: str) -> None:
     """Raise ValueError, listing the valid names, for an unknown object or controller."""
-    if object not in PRESET_NAMES:
-        raise ValueError(f"unknown object {object!r}; valid objects: {', '.join(PRESET_NAMES)}")
-    if controller not in CONTROLLER_NAMES:
-        raise ValueError(
-            f"unknown controller {controller!r}; valid controllers: {', '.join(CONTROLLER_NAMES)}"
-        )
+    check_object(object)
+    check_controller(controller)
 
 
 def _trial_session_params(
@@ -236,15 +231,8 @@ class Trial:
     behaviour: HumanBehaviour = dataclasses.field(default_factory=HumanBehaviour)
 
     def __post_init__(self) -> None:
-        if self.object not in PRESET_NAMES:
-            raise ValueError(
-                f"unknown object {self.object!r}; valid objects: {', '.join(PRESET_NAMES)}"
-            )
-        if self.controller not in CONTROLLER_NAMES:
-            raise ValueError(
-                f"unknown controller {self.controller!r}; "
-                f"valid controllers: {', '.join(CONTROLLER_NAMES)}"
-            )
+        check_object(self.object)
+        check_controller(self.controller)
         if self.subject < 1:
             raise ValueError(f"subject must be >= 1, got {self.subject}")
         if not (math.isfinite(self.scale) and 0 < self.scale <= 3):

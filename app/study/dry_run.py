@@ -17,7 +17,8 @@ import numpy as np
 import tyro
 
 from ..core import commands as cmd
-from ..core.session import Session, SessionParams
+from ..core.params import SessionParams
+from ..core.session import Session
 from ..core.steplog import COLUMN
 from ..experiment.subjects import SubjectParams, make_subject
 from ..experiment.virtual_human import HumanBehaviour, VirtualHuman

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from ..core.session import SessionParams
+from ..core.params import SessionParams
 from ..web.demo import RunningDemo, start_demo
 from ..web.panel import DemoUI
 from .blind import Blinding, UndeclaredElementError

@@ -14,7 +14,7 @@ import re
 from collections.abc import Mapping
 
 from ...controllers.aci import CONTROLLER_NAMES
-from ...scenes.objects import PRESET_NAMES
+from ..core.params import check_controller, check_object
 from ..paper.path import PathParams
 
 __all__ = [
@@ -126,18 +126,12 @@ class StudyModeParams:
         if not self.controllers or len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be distinct and non-empty, got {self.controllers}")
         for c in self.controllers:
-            if c not in CONTROLLER_NAMES:
-                raise ValueError(
-                    f"unknown controller {c!r}; valid controllers: {', '.join(CONTROLLER_NAMES)}"
-                )
+            check_controller(c)
         if len(self.controllers) > 26:
             raise ValueError("at most 26 controllers (labels A-Z)")
         if not (isinstance(self.reps, int) and 1 <= self.reps <= 100):
             raise ValueError(f"reps must be an integer in [1, 100], got {self.reps!r}")
-        if self.object not in PRESET_NAMES:
-            raise ValueError(
-                f"unknown object {self.object!r}; valid objects: {', '.join(PRESET_NAMES)}"
-            )
+        check_object(self.object)
         if self.order not in ORDERS:
             raise ValueError(f"unknown order {self.order!r}; valid orders: {', '.join(ORDERS)}")
 

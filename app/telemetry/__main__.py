@@ -12,7 +12,8 @@ import sys
 from pathlib import Path
 
 from ..core import commands as cmd
-from ..core.session import Session, SessionParams
+from ..core.params import SessionParams
+from ..core.session import Session
 from ..paper.timing import paper_path_target
 from .cost import measure_overhead
 from .params import LIVE_MODES, TelemetryParams

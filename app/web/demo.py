@@ -19,8 +19,9 @@ import viser
 
 from ..core import commands as cmd
 from ..core.net import LOOPBACK_HOSTS
+from ..core.params import SessionParams
 from ..core.runner import SessionRunner
-from ..core.session import Session, SessionParams
+from ..core.session import Session
 from .panel import DemoUI
 
 if TYPE_CHECKING:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ...core import commands as cmd
-from ...core.session import SessionParams
+from ...core.params import SessionParams
 from .clients import raw_clients
 from .config import BenchConfig
 from .motion import hand_target

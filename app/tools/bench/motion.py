@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from ...core import commands as cmd
-from ...core.session import Session, SessionParams
+from ...core.params import SessionParams
+from ...core.session import Session
 
 __all__ = ["GIZMO_EVERY", "drive", "hand_target", "new_session"]
 

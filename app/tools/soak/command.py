@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ...core.net import free_port
-from ...core.session import SessionParams
+from ...core.params import SessionParams
 from .clients import ClientPool
 from .events import Events
 from .gestures import Gestures

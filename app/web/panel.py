@@ -129,6 +129,11 @@ class DemoUI:
         snap = self.last_snapshot
         self._model_version = snap.model_version
         self._seen_notices = snap.notice_count
+        # The panel is built showing this snapshot: only later changes are edges, so the first
+        # frame cannot overwrite a choice a client made before it.
+        self._snap_object = snap.object_name
+        self._snap_deformability = snap.deformability
+        self._snap_controller = snap.controller
         self._build_scene(snap)
         self._build_panel(snap)
         server.on_client_disconnect(self._on_disconnect)

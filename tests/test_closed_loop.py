@@ -1,4 +1,4 @@
-"""The whole loop in MuJoCo, headless: physics decides how the robot follows (issue 3).
+"""The whole loop in MuJoCo, headless: physics decides how the robot follows.
 
 The human's hand target moves 0.5 m in 2 s (minimum-jerk) and then holds for 1.5 s. The
 controller only sees the F/T reading and the MoCap hand velocity, never the object.

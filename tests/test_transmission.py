@@ -1,6 +1,6 @@
 """Force transmission through the objects, measured at the robot's F/T sensor.
 
-Protocol (issue 2): each preset settles 3 s from ``home`` with the robot holding still (arm
+Protocol: each preset settles 3 s from ``home`` with the robot holding still (arm
 servos at home, base velocity 0: the keyframe's ctrl), the F/T force (world frame) is tared
 over 0.2 s, then the human hand's *target* moves 10 cm in 0.5 s (minimum-jerk) in one of six
 directions. The figure is the **peak over the move of |F - F_tare|** (world frame) [N].
@@ -22,12 +22,7 @@ lift       40.8 (100 %)     2.2 (5 %)        0.7 (2 %)
 lower      40.8 (100 %)     3.6 (9 %)        1.4 (3 %)
 =========  ===============  ===============  ===============
 
-Before (grip 1000 N·m/rad, base yaw kv 1500 N·m·s/rad, wrist servos 8000 N·m/rad) the
-rigid rod pivoted in the hand and the held base yawed under the sideways load: rigid 23.9 N
-sideways, 27.6 N lift/lower, pull/push 49.5 N. The stiffer yaw drive alone gave 28.1 N
-sideways (rigid), with the stiffer grip 40.2 N sideways and 39.4 N lift/lower, the stiffer
-wrists the rest. ``partial`` (EI_lat 300 then, 120 now, see :mod:`scenes.objects`) gave
-19.2 N sideways then, 27.5 N with EI_lat 300 and the stiffer grip and yaw drive, 19.3 N now.
+What each stiffening of the robot added to the rigid rod's figures is in docs/calibration.md.
 
 Run ``.venv/bin/python tests/test_transmission.py`` to print the table and the ``mj_step``
 time per preset.

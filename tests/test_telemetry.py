@@ -549,6 +549,9 @@ def test_signal_handler_chains_to_the_previous_one(tmp_path: Path, fast_params: 
     tel = Telemetry(session, TelemetryParams())
     path = tel.start_recording(path=tmp_path / "int.rrd")
     previous = signal.getsignal(signal.SIGINT)
+    # Python's own Ctrl-C handler is the one to chain to (a runner started in the background
+    # inherits SIGINT ignored, and an ignored signal has nothing to chain to).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         install_signal_flush(tel, signals=(signal.SIGINT,))
         _drive(session, tel, 0.2)

@@ -15,7 +15,7 @@ import pytest
 from cocarry.app.tools.bench.command import Bench
 from cocarry.app.tools.bench.config import SCHEMA_VERSION, BenchConfig
 from cocarry.app.tools.bench.peer import MinkExamplePeer
-from cocarry.app.tools.bench.report import format_report
+from cocarry.app.tools.bench.report import add_ratios_and_targets, format_report
 from cocarry.app.tools.bench.run import run_bench
 from cocarry.app.tools.bench.telemetry import TELEMETRY_MODES
 from cocarry.scenes.objects import PRESET_NAMES
@@ -172,3 +172,12 @@ def test_load_clients_read_frames_without_decoding() -> None:
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
+
+
+def test_a_failed_presets_section_is_reported_not_raised() -> None:
+    """A section that failed as a whole holds its error; the derived figures stay empty."""
+    report: dict = {"presets": {"error": "RuntimeError: boom"}}
+    add_ratios_and_targets(report)
+    assert report["presets"] == {"error": "RuntimeError: boom"}
+    assert all(not v for v in report["ratios"].values())
+    assert not any(t["name"].startswith("full") for t in report["targets"])

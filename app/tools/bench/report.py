@@ -30,7 +30,10 @@ _STEP_ROWS = (
 # ---------------------------------------------------------------------------- derived figures
 def add_ratios_and_targets(report: dict[str, Any]) -> None:
     """Add ``ratios``, ``breakdown`` and ``targets`` to ``report`` (from its medians)."""
-    presets = {name: r for name, r in report.get("presets", {}).items() if "error" not in r}
+    section = report.get("presets", {})
+    if not isinstance(section, dict) or "error" in section:
+        section = {}  # the whole section failed: its error is reported, nothing to derive
+    presets = {name: r for name, r in section.items() if isinstance(r, dict) and "error" not in r}
     ratios: dict[str, dict[str, float]] = {
         "full_over_physics_qp": {},
         "full_over_peer": {},

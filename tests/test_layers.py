@@ -203,3 +203,13 @@ def test_no_generic_top_level_name_is_installed(name: str, tmp_path: Path) -> No
     assert subprocess.run([sys.executable, "-c", code], cwd=tmp_path).returncode == 0
     code = f"import cocarry.{name}"
     assert subprocess.run([sys.executable, "-c", code], cwd=tmp_path).returncode == 0
+
+
+def test_no_app_module_is_too_long_to_hold_in_mind() -> None:
+    """A module that needs a second job gets a sibling (CONTRIBUTING.md): at most 700 lines."""
+    long = {
+        name: n
+        for name, path in module_files().items()
+        if name.startswith("cocarry.app") and (n := len(path.read_text().splitlines())) > 700
+    }
+    assert not long, f"modules over 700 lines (split them by job): {long}"

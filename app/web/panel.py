@@ -24,6 +24,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any, TypeVar
 
 import numpy as np
@@ -36,6 +37,7 @@ from ...scenes.mocap import MocapParams
 from ..core import commands as cmd
 from ..core.snapshot import SessionLike, Snapshot
 from ..paper.path import PathParams
+from .ordered import CommandLane, ordered_callback
 from .overlays import Overlays, add_ground, add_group, add_track, alpha_rgb, as_xyz
 from .render import GeomRenderer
 from .reveal import Elements, Reveals
@@ -106,6 +108,7 @@ class DemoUI:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._tls = threading.local()
+        self._lane = CommandLane.of(server)  # the order of the clients' commands
         self._lock = threading.Lock()  # guards renderer (re)builds against a concurrent frame
         self.stats = RenderStats()
         self.frame_errors = 0
@@ -281,9 +284,9 @@ class DemoUI:
                 gui.add_checkbox("Show v_h, v_adm, v_d arrows", False),
                 reveals=Reveals.CONTROL_STATE,
             )
-        self.reset_button.on_click(self._guard(lambda _e: self.session.submit(cmd.Reset())))
+        self.reset_button.on_click(self._guard(lambda _e: self._send(cmd.Reset())))
         self.pause_button.on_click(self._guard(self._on_pause))
-        self.tare_button.on_click(self._guard(lambda _e: self.session.submit(cmd.Tare())))
+        self.tare_button.on_click(self._guard(lambda _e: self._send(cmd.Tare())))
         self.speed_dropdown.on_update(self._guard(self._on_speed))
 
     def _build_tuning_folders(self) -> None:
@@ -342,10 +345,7 @@ class DemoUI:
     def _connect_tuning(self) -> None:
         """Each tuning slider sends its command (both values of a pair on either's change) to
         the session :attr:`session` holds when it fires (the study swaps in a proxy)."""
-
-        def submit(command: cmd.Command) -> None:
-            self.session.submit(command)
-
+        submit = self._send
         admittance = self._guard(
             lambda _e: submit(
                 cmd.SetAdmittance(float(self.mass_slider.value), float(self.damping_slider.value))
@@ -388,18 +388,19 @@ class DemoUI:
             self.alpha_plot, self.force_plot = add_live_charts(self.server.gui, self.elements)
 
     # ------------------------------------------------------------------ callbacks
-    def _guard(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
-        """Wrap a GUI callback: skip our own programmatic updates, never raise into viser."""
+    def _guard(self, fn: Callable[[Any], None]) -> Callable[[Any], Any]:
+        """Wrap a GUI callback: in message order (:mod:`.ordered`), not for our own updates."""
 
         def wrapped(event: Any) -> None:
-            if getattr(self._tls, "programmatic", False):
-                return
-            try:
+            if not getattr(self._tls, "programmatic", False):
                 fn(event)
-            except Exception:  # a bad value must not kill viser's callback thread
-                _LOG.exception("GUI callback failed")
 
-        return wrapped
+        return ordered_callback(wrapped)
+
+    def _send(self, command: cmd.Command) -> None:
+        """Submit ``command`` to the session the UI holds now, in the clients' order (behind
+        slow work a panel handed to the server's :class:`~cocarry.app.web.ordered.CommandLane`)."""
+        self._lane.run(partial(self.session.submit, command))
 
     def _set_programmatically(self, handle: Any, value: Any) -> None:
         self._tls.programmatic = True
@@ -409,29 +410,29 @@ class DemoUI:
             self._tls.programmatic = False
 
     def _on_object(self, _event: Any) -> None:
-        self.session.submit(cmd.SetObject(str(self.object_dropdown.value)))
+        self._send(cmd.SetObject(str(self.object_dropdown.value)))
 
     def _on_deformability(self, _event: Any) -> None:
-        self.session.submit(cmd.SetDeformability(float(self.deformability_slider.value)))
+        self._send(cmd.SetDeformability(float(self.deformability_slider.value)))
 
     def _on_controller(self, _event: Any) -> None:
-        self.session.submit(cmd.SetController(str(self.controller_dropdown.value)))
+        self._send(cmd.SetController(str(self.controller_dropdown.value)))
 
     def _on_pause(self, _event: Any) -> None:
-        self.session.submit(cmd.SetPaused(not self.last_snapshot.paused))
+        self._send(cmd.SetPaused(not self.last_snapshot.paused))
 
     def _on_speed(self, _event: Any) -> None:
         factor = SPEED_OPTIONS.get(str(self.speed_dropdown.value))
         if factor is not None and self._set_speed is not None:
-            self._set_speed(factor)
+            self._lane.run(partial(self._set_speed, factor))
 
     async def _on_gizmo_event(self, event: Any) -> None:
         """Drag start/update/end from any client: forward the target, track who drags.
 
-        A coroutine on purpose: viser awaits it on its event loop, in the order the messages
-        (and, for a client that leaves mid-drag, the synthesized end) arrive. A plain ``def``
-        runs in viser's thread pool, where an update's callback can run after the end's and
-        re-lock the gizmo until the 3 s stale-drag fallback. Nothing here awaits.
+        A coroutine, as every panel callback is (:mod:`~cocarry.app.web.ordered`): viser awaits
+        it on its event loop in the order the messages (and, for a client that leaves
+        mid-drag, the synthesized end) arrive, so an update cannot re-lock the gizmo after the
+        end. Nothing here awaits.
         """
         try:
             now = time.monotonic()
@@ -448,7 +449,7 @@ class DemoUI:
             if phase == "start":
                 return
             self._last_user_target_t = now
-            self.session.submit(cmd.SetHandTarget.of(np.asarray(self.gizmo.position, float)))
+            self._send(cmd.SetHandTarget.of(np.asarray(self.gizmo.position, float)))
         except Exception:  # the session validates values; here we only never crash
             _LOG.exception("gizmo update failed")
 

@@ -19,6 +19,7 @@ import os
 import sys
 import threading
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,7 @@ import viser
 
 from ..core.params import SessionParams
 from ..web.demo import RunningDemo, start_demo
+from ..web.ordered import CommandLane, ordered_callback
 from ..web.panel import DemoUI
 from .blind import Blinding, UndeclaredElementError
 from .mode import StudyMode
@@ -104,6 +106,7 @@ class StudyPanel:
         self._error_text = ""
         self.refresh_errors = 0
         self._closed = False
+        self._lane = CommandLane.of(server)  # the order of the clients' clicks
         self._blinding = Blinding(server, ui, lambda: self.study.labels)
         self._real_session = self._blinding.real_session
         if set_speed is not None:
@@ -142,14 +145,18 @@ class StudyPanel:
                 )
                 self.end_button = gui.add_button("End participant session", disabled=True)
                 gui.add_markdown(f"Files: `{self.study.directory}`")
-        self.begin_button.on_click(self._guarded(self._on_begin))
-        self.rules_button.on_click(self._guarded(lambda: self.study.accept_rules()))
-        self.again_button.on_click(self._guarded(lambda: self.study.again()))
-        self.continue_button.on_click(self._guarded(lambda: self.study.next()))
-        self.next_button.on_click(self._guarded(lambda: self.study.next()))
-        self.submit_button.on_click(self._guarded(self._on_submit))
-        self.abort_button.on_click(self._guarded(lambda: self.study.abort_trial()))
-        self.end_button.on_click(self._guarded(lambda: self.study.end_participant()))
+        self.begin_button.on_click(
+            self._guarded(lambda: partial(self._on_begin, str(self.id_text.value)))
+        )
+        self.rules_button.on_click(self._guarded(lambda: self.study.accept_rules))
+        self.again_button.on_click(self._guarded(lambda: self.study.again))
+        self.continue_button.on_click(self._guarded(lambda: self.study.next))
+        self.next_button.on_click(self._guarded(lambda: self.study.next))
+        self.submit_button.on_click(
+            self._guarded(lambda: partial(self._on_submit, self._answers()))
+        )
+        self.abort_button.on_click(self._guarded(lambda: self.study.abort_trial))
+        self.end_button.on_click(self._guarded(lambda: self.study.end_participant))
 
     def _build_questionnaire(self) -> None:
         """Likert Q1-Q10, the six TLX ratings, the 15 TLX pairs (if asked), Submit."""
@@ -183,10 +190,13 @@ class StudyPanel:
         self.q_error_md = gui.add_markdown("", visible=False)  # next to Submit
         self.submit_button = gui.add_button("Submit", icon=viser.Icon.CHECK)
 
-    def _guarded(self, fn: Callable[[], None]) -> Callable[[Any], None]:
-        """A click callback: run ``fn``, show a refusal in the panel, never raise into viser."""
+    def _guarded(self, read: Callable[[], Callable[[], object]]) -> Callable[[Any], Any]:
+        """A click callback: ``read()``, at the click, gives the action with the values the
+        client sent before it; the action runs in the server's lane, in the clients' order
+        (:mod:`~cocarry.app.web.ordered`: it writes files, so not on viser's event loop). A
+        refusal is shown in the panel; nothing raises into viser."""
 
-        def wrapped(_event: Any) -> None:
+        def act(fn: Callable[[], object]) -> None:
             try:
                 fn()
                 self._error_text = ""
@@ -197,27 +207,27 @@ class StudyPanel:
                 self._show_error(f"internal error: {type(error).__name__}: {error}")
             self.refresh(poll=False)
 
-        return wrapped
+        return ordered_callback(lambda _event: self._lane.hand_off(partial(act, read())))
 
     def _show_error(self, text: str) -> None:
         """Show a refusal until the next successful action or change of state."""
         self._error_text = f"⚠ {blind_text(text, self.study.labels)}"
 
-    def _on_begin(self) -> None:
-        text = str(self.id_text.value)
+    def _on_begin(self, text: str) -> None:
         try:
             self.study.begin(text)
         except ValueError:
             self.id_text.value = ""  # whatever was typed (maybe a name) does not stay on screen
             raise
 
-    def _on_submit(self) -> None:
+    def _answers(self) -> tuple[list[Any], list[Any], list[Any] | None]:
+        """The questionnaire's values now: Likert, TLX ratings, TLX pairs (None if not asked)."""
+        pairs = [h.value for h in self.pairs] if self.pairs else None
+        return [h.value for h in self.likert], [h.value for h in self.tlx], pairs
+
+    def _on_submit(self, answers: tuple[list[Any], list[Any], list[Any] | None]) -> None:
         try:
-            self.study.submit_questionnaire(
-                [h.value for h in self.likert],
-                [h.value for h in self.tlx],
-                [h.value for h in self.pairs] if self.pairs else None,
-            )
+            self.study.submit_questionnaire(*answers)
         except QuestionnaireError as error:
             raise ValueError(f"not submitted: {error}") from error
 
@@ -376,6 +386,7 @@ class StudyPanel:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(5.0)
         self._thread = None
+        self._lane.wait_idle(5.0)  # the clicks already made reach the study
         with self._lock:
             if self._closed:
                 return
@@ -422,13 +433,16 @@ def run_study_demo(
     params: SessionParams | None = None,
     study: StudyModeParams | None = None,
     render_hz: float = 30.0,
+    token: str | None = None,
 ) -> int:
     """``cocarry demo --study DIR``: the demo with the study panel, until Ctrl-C (status 0;
     2 when the demo shows an element the study cannot blind)."""
     p = StudyModeParams() if study is None else study
     session_params = SessionParams() if params is None else params
     session_params = dataclasses.replace(session_params, object=p.object)
-    demo = start_demo(host=host, port=port, params=session_params, render_hz=render_hz)
+    demo = start_demo(
+        host=host, port=port, params=session_params, render_hz=render_hz, token=token
+    )  # off loopback (or with ``token``) the page and its websocket require the token
     panel = None
     try:
         panel = attach_study(demo, directory, p)

@@ -35,6 +35,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
+from urllib.parse import urlencode
 
 import msgspec
 import viser
@@ -111,6 +112,7 @@ class ViserClient:
         host: The server's address.
         decode: Decode every frame; False only reads and counts the frames (a load client
             whose own CPU stays small, as the benchmark's).
+        token: The server's access token (sent as ``?token=``); None: none.
     """
 
     def __init__(
@@ -120,11 +122,13 @@ class ViserClient:
         timeout_s: float = 20.0,
         host: str = "127.0.0.1",
         decode: bool = True,
+        token: str | None = None,
     ) -> None:
         self.port = int(port)
         self.decode = decode
+        query = "" if token is None else f"/?{urlencode({'token': token})}"
         self.ws: ClientConnection = _ws_connect(
-            f"ws://{host}:{self.port}",
+            f"ws://{host}:{self.port}{query}",
             subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
             max_size=None,
             open_timeout=timeout_s,
@@ -270,7 +274,10 @@ class ViserClient:
 
 
 def connect(
-    server: viser.ViserServer, keep: int | None = 2000, timeout_s: float = 30.0
+    server: viser.ViserServer,
+    keep: int | None = 2000,
+    timeout_s: float = 30.0,
+    token: str | None = None,
 ) -> ViserClient:
     """Connect to ``server`` and wait until it registered the client and sent its state.
 
@@ -281,12 +288,13 @@ def connect(
         server: A running viser server (on loopback).
         keep: Messages to keep (see :class:`ViserClient`); None: all.
         timeout_s: How long each of connecting, registering and the replay may take [s].
+        token: The server's access token, if it requires one.
 
     Raises:
         TimeoutError: Not registered, or no initial state, within ``timeout_s``.
     """
     before = set(server.get_clients())
-    client = ViserClient(int(server.get_port()), keep=keep, timeout_s=timeout_s)
+    client = ViserClient(int(server.get_port()), keep=keep, timeout_s=timeout_s, token=token)
     try:
         wait_until(
             lambda: bool(set(server.get_clients()) - before),

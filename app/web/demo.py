@@ -2,9 +2,11 @@
 
 :func:`start_demo` builds and starts everything and returns a :class:`RunningDemo` (tests, the
 tools and the study use it); :func:`run_demo` does the same, prints the URL and blocks until
-Ctrl-C. The server binds 127.0.0.1 unless told otherwise: anyone who can reach the port can
-drive the simulation, so binding another interface prints a warning (here only: the CLI and
-the study demo come through :func:`start_demo`).
+Ctrl-C. The server binds 127.0.0.1 unless told otherwise. Bound to any other interface, it
+prints a warning (here only: the CLI and the study demo come through :func:`start_demo`), and
+the page and its websocket require an access token (:mod:`.access`, ``docs/exposing.md``): a
+random one per run unless one is given, carried by :attr:`RunningDemo.url`. A token given on
+loopback is required there too.
 """
 
 from __future__ import annotations
@@ -22,20 +24,35 @@ from ..core.net import LOOPBACK_HOSTS
 from ..core.params import SessionParams
 from ..core.runner import SessionRunner
 from ..core.session import Session
+from .access import TOKEN_PARAM, AccessGate, guarded_viser_server, new_token, validate_token
 from .panel import DemoUI
 
 if TYPE_CHECKING:
     from ..telemetry.params import TelemetryParams
 
-__all__ = ["RunningDemo", "demo_url", "run_demo", "start_demo"]
+__all__ = ["RunningDemo", "access_token", "demo_url", "run_demo", "start_demo"]
 
 
-def demo_url(host: str, port: int) -> str:
-    """The URL to open for a server bound to ``host``:``port``."""
+def demo_url(host: str, port: int, token: str | None = None) -> str:
+    """The URL to open for a server bound to ``host``:``port`` (with ``?token=`` if it needs
+    one)."""
     shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
     if ":" in shown:
         shown = f"[{shown}]"
-    return f"http://{shown}:{port}"
+    url = f"http://{shown}:{port}"
+    return url if token is None else f"{url}/?{TOKEN_PARAM}={token}"
+
+
+def access_token(host: str, token: str | None) -> str | None:
+    """The token a server on ``host`` requires: ``token`` if given (validated), else a new
+    random one off loopback, else None (loopback needs none).
+
+    Raises:
+        ValueError: ``token`` breaks :func:`~.access.validate_token`'s rule.
+    """
+    if token is not None:
+        return validate_token(token)
+    return None if host in LOOPBACK_HOSTS else new_token()
 
 
 @dataclasses.dataclass
@@ -46,6 +63,8 @@ class RunningDemo:
     runner: SessionRunner
     server: viser.ViserServer
     ui: DemoUI
+    token: str | None = None
+    """The access token the page and websocket require; None: none (loopback)."""
 
     @property
     def port(self) -> int:
@@ -54,8 +73,8 @@ class RunningDemo:
 
     @property
     def url(self) -> str:
-        """The URL to open."""
-        return demo_url(str(self.server.get_host()), self.port)
+        """The URL to open (with the token, if one is required)."""
+        return demo_url(str(self.server.get_host()), self.port, self.token)
 
     def stop(self) -> None:
         """Stop rendering, the control loop and the web server (idempotent)."""
@@ -71,6 +90,7 @@ def start_demo(
     speed: float = 1.0,
     render_hz: float = 30.0,
     out: TextIO | None = None,
+    token: str | None = None,
 ) -> RunningDemo:
     """Build the session, runner, server and UI, and start the loops.
 
@@ -81,14 +101,22 @@ def start_demo(
         speed: Initial simulation speed (simulated s per wall s), e.g. 0.25, 0.5, 1 or 2.
         render_hz: Render rate of the 3D view [Hz].
         out: Where the non-loopback warning goes (``sys.stderr`` if None).
+        token: Access token the page and websocket require (:func:`access_token`); None: a
+            random one off loopback, none on loopback.
 
     Returns:
-        The :class:`RunningDemo`.
+        The :class:`RunningDemo` (its ``url`` carries the token).
+
+    Raises:
+        ValueError: ``token`` is not a valid access token.
     """
+    token = access_token(host, token)
     if host not in LOOPBACK_HOSTS:
         print(
-            f"WARNING: binding {host!r}: anyone who can reach port {port} on this machine's "
-            "network can open the demo and drive the simulation. Use --host 127.0.0.1 to keep "
+            f"WARNING: binding {host!r}: anyone who can reach "
+            f"{f'port {port}' if port else 'its port'} on this machine's "
+            "network and has the demo's URL can drive the simulation; the page and its "
+            "websocket require the access token in that URL. Use --host 127.0.0.1 to keep "
             "it local.",
             file=sys.stderr if out is None else out,
             flush=True,
@@ -103,7 +131,8 @@ def start_demo(
         if runner.speed != old:
             session.submit(cmd.NoteChange("simulation: speed", old, runner.speed, "\u00d7"))
 
-    server = viser.ViserServer(host=host, port=port, verbose=False)
+    gate = None if token is None else AccessGate(token)
+    server = guarded_viser_server(host, port, gate, verbose=False)
     try:
         ui = DemoUI(server, session, set_speed=set_speed, render_hz=render_hz, speed=speed)
     except BaseException:
@@ -111,7 +140,7 @@ def start_demo(
         raise
     runner.start()
     ui.start()
-    return RunningDemo(session=session, runner=runner, server=server, ui=ui)
+    return RunningDemo(session=session, runner=runner, server=server, ui=ui, token=token)
 
 
 def run_demo(
@@ -122,6 +151,7 @@ def run_demo(
     render_hz: float = 30.0,
     telemetry: TelemetryParams | None = None,
     record: str | Path | None = None,
+    token: str | None = None,
 ) -> int:
     """Run the demo until Ctrl-C; prints the URL. Returns the exit status.
 
@@ -133,8 +163,11 @@ def run_demo(
         render_hz: Render rate [Hz].
         telemetry: Rerun telemetry (live mode, recordings directory); None: no rerun at all.
         record: Record the run to this ``.rrd`` file from the start.
+        token: Access token (see :func:`start_demo`); the printed URL carries it.
     """
-    demo = start_demo(host=host, port=port, params=params, speed=speed, render_hz=render_hz)
+    demo = start_demo(
+        host=host, port=port, params=params, speed=speed, render_hz=render_hz, token=token
+    )
     panel = None
     try:
         if telemetry is not None or record is not None:

@@ -27,6 +27,7 @@ from cocarry.app.core.steplog import COLUMN
 from cocarry.app.paper.timing import paper_path_target
 from cocarry.app.telemetry import blueprint as bp
 from cocarry.app.telemetry.cost import measure_overhead
+from cocarry.app.telemetry.outputs import new_stream
 from cocarry.app.telemetry.params import TelemetryError, TelemetryParams
 from cocarry.app.telemetry.recordings import recording_name
 from cocarry.app.telemetry.signals import install_signal_flush
@@ -495,7 +496,7 @@ def test_live_tiers_and_shared_rows_and_poses(tmp_path: Path, fast_params: FastP
     params = TelemetryParams(live_period_s=0.2, live_3d_period_s=1.0, file_period_s=2.0)
     tel = Telemetry(session, params, track_points=TRACK)
     live_path = tmp_path / "live.rrd"
-    rec = tel._new_stream()
+    rec = new_stream(params.application_id)
     rec.save(live_path)
     tel._send_static(rec)
     tel._live = tel._live_output(rec)

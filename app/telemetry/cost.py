@@ -34,7 +34,8 @@ class TelemetryCost:
     """CPU time of the control steps (``Session.step``) [s]."""
     telemetry_cpu_s: float
     """Telemetry's own calls (capture, build, send) plus all the CPU time of the process'
-    other threads (rerun's encoders, file writer, gRPC client) during the run [s]."""
+    other threads (rerun's encoders, file sink, gRPC client) and of the file writer's
+    process (:mod:`.filewriter`) during the run [s]."""
     file_bytes: int
     scalar_rate_hz: float
     pose_rate_hz: float
@@ -150,7 +151,10 @@ def measure_overhead(
         tel.wait_sent()
         startup = time.process_time() - start0
         n = round(seconds / session.control_dt_s)
+        writer = getattr(tel, "_writer", None)  # the file writer's own process
+        writer0 = writer.cpu_s() if writer is not None else 0.0
         control, mine, background = _timed_run(session, tel, n)
+        background += (writer.cpu_s() - writer0) if writer is not None else 0.0
         cpu1 = time.process_time()
         tel.close()
         closing = time.process_time() - cpu1

@@ -1,4 +1,5 @@
-"""Where recordings go: generated ``.rrd`` names, their directory, the disk's free space.
+"""Where recordings go: generated ``.rrd`` names, their directory, the disk's free space, and
+the sink that writes one (:func:`open_file_sink`, through :mod:`.filewriter`).
 
 A generated name is ``<UTC timestamp>_<object>_<controller>.rrd`` with object and controller
 reduced to ``[a-z0-9-]``, so no user text can steer the path; an existing file is never
@@ -12,10 +13,22 @@ import os
 import re
 import shutil
 from pathlib import Path
+from typing import Any
 
+import rerun_bindings as bindings
+from rerun.recording_stream import RecordingStream
+
+from .filewriter import FileWriter
+from .outputs import disconnect
 from .params import TelemetryError
 
-__all__ = ["check_space", "new_recording_file", "recording_name"]
+__all__ = [
+    "check_space",
+    "close_file_sink",
+    "new_recording_file",
+    "open_file_sink",
+    "recording_name",
+]
 
 
 def _safe_name(text: str) -> str:
@@ -95,3 +108,42 @@ def new_recording_file(
             f"cannot write the recording {str(target)!r}: {error.strerror or error}"
         ) from error
     return target
+
+
+def open_file_sink(rec: RecordingStream, target: Path, blueprint: Any) -> FileWriter:
+    """Point ``rec`` at ``target`` through a :class:`~.filewriter.FileWriter` child process.
+
+    Args:
+        rec: The file output's stream (not connected yet).
+        target: The ``.rrd`` file.
+        blueprint: The default blueprint's memory sink (:class:`~.outputs.BlueprintSource`).
+
+    Raises:
+        OSError, RuntimeError: The child or rerun's sink could not be started (nothing is
+            left running then).
+    """
+    writer = FileWriter(target)
+    try:
+        bindings.save(path=writer.sink_path, default_blueprint=blueprint, recording=rec.to_native())
+    except BaseException:
+        writer.close(1.0)
+        raise
+    writer.attached()
+    return writer
+
+
+def close_file_sink(rec: RecordingStream, writer: FileWriter) -> list[str]:
+    """Flush and disconnect a file output's stream, then let its writer finish (never
+    raises); returns what went wrong, if anything (e.g. the footer did not fit)."""
+    problems = []
+    writer.poll()  # a dead child: its pipe is drained from now on, so the flush cannot block
+    try:
+        rec.flush(timeout_sec=10.0)
+    except Exception as error:
+        problems.append(f"flush failed: {error}")
+    if not disconnect(rec):
+        problems.append("rerun's file sink did not shut down; abandoned")
+    fault = writer.close()
+    if fault is not None:
+        problems.append(fault.message)
+    return problems

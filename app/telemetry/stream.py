@@ -14,9 +14,10 @@ Outputs, switchable at runtime: live (:meth:`Telemetry.set_live`: ``spawn`` a na
 ``serve`` rerun's web viewer on loopback (:mod:`.viewer`), ``connect`` to a running one) and a
 recording (:meth:`Telemetry.start_recording`, :mod:`.recordings`; a switch of object or
 controller keeps the file and is an event). Failures never reach the control loop: a
-recording that cannot start raises :class:`~.params.TelemetryError`; one that fails later is
-stopped, its file kept, the reason in :attr:`Telemetry.errors`, the log, the ``on_error``
-callback and the event log. Entity paths and the layout: :mod:`.blueprint`.
+recording that cannot start raises :class:`~.params.TelemetryError`; one that fails later (its
+disk full or gone: reported by its writer process at once, :mod:`.filewriter`) is stopped,
+what was written kept, the reason in :attr:`Telemetry.errors`, the log, ``on_error`` and the
+event log. Entity paths and the layout: :mod:`.blueprint`.
 """
 
 from __future__ import annotations
@@ -40,10 +41,11 @@ from ..paper.path import TRACK_START_M, PathParams, path_waypoints
 from . import blueprint as bp
 from .columns import Columns, extend, scalar_columns, scalar_layout
 from .events import notice_level, send_events
+from .filewriter import FileWriter
 from .kinematics import Frame, Kinematics, frame_values
-from .outputs import BlueprintSource, Output, close_stream, disconnect, due, new_stream
+from .outputs import BlueprintSource, Output, close_stream, due, new_stream
 from .params import LIVE_MODES, LiveMode, TelemetryError, TelemetryParams, TelemetryStats, check_url
-from .recordings import check_space, new_recording_file
+from .recordings import check_space, close_file_sink, new_recording_file, open_file_sink
 from .scene import send_shapes, send_static
 from .viewer import ServedViewer
 
@@ -108,6 +110,9 @@ class Telemetry:
         self._served: ServedViewer | None = None
         self._file: Output | None = None
         self._file_path: Path | None = None
+        self._writer: FileWriter | None = None
+        self.write_fault_at_s: float | None = None
+        """When the last recording's file writer failed (``CLOCK_MONOTONIC`` [s]), or None."""
         self._next_space_check = 0.0
         self._steps_seen = 0
         self._last_frame_step = -1
@@ -191,9 +196,6 @@ class Telemetry:
     def _send_static(self, rec: RecordingStream) -> None:
         send_static(rec, self._layout, self._kinematics(self._snap), self._track)
 
-    def _new_stream(self) -> RecordingStream:
-        return new_stream(self.params.application_id)
-
     # ------------------------------------------------------------------ live
     def set_live(self, mode: str, url: str | None = None) -> str | None:
         """Switch the live output; returns :attr:`viewer_url` (``serve``) or None.
@@ -214,7 +216,7 @@ class Telemetry:
             self._stop_live()
             if mode == "off":
                 return None
-            rec = self._new_stream()
+            rec = new_stream(self.params.application_id)
             try:
                 self._connect_live(rec, mode, url)
                 self._send_static(rec)
@@ -292,23 +294,21 @@ class Telemetry:
                 snap.controller,
                 self.params.min_free_mb,
             )
-            rec = self._new_stream()
+            rec, writer = new_stream(self.params.application_id), None
             try:
-                bindings.save(
-                    path=str(target),
-                    default_blueprint=self._blueprint_source.storage(),
-                    recording=rec.to_native(),
-                )
+                writer = open_file_sink(rec, target, self._blueprint_source.storage())
                 rec.send_recording_name(target.stem)
                 self._send_static(rec)
             except Exception as error:
                 close_stream(rec)
+                if writer is not None:
+                    writer.close()
                 raise TelemetryError(
                     f"cannot write the recording {str(target)!r}: {error}"
                 ) from error
             period = self.params.file_period_s
             self._file = Output("file", rec, period, period, fast=self._layout, slow=[])
-            self._file_path = target
+            self._file_path, self._writer = target, writer
             self._next_space_check = time.monotonic() + _SPACE_CHECK_S
             self._event_locked(
                 f"recording started: {target.name} (object {snap.object_name}, "
@@ -327,30 +327,33 @@ class Telemetry:
             return self._close_file()
 
     def _close_file(self) -> Path | None:
-        out, path = self._file, self._file_path
-        self._file, self._file_path = None, None
-        if out is not None:
-            try:
-                out.rec.flush(timeout_sec=10.0)
-            except Exception as error:
-                self._error(f"recording {path}: flush failed: {error}")
-            if not disconnect(out.rec):
-                self._error(f"recording {path}: rerun's file writer did not shut down; abandoned")
+        out, path, writer = self._file, self._file_path, self._writer
+        self._file, self._file_path, self._writer = None, None, None
+        if out is not None and writer is not None:
+            for problem in close_file_sink(out.rec, writer):
+                self._error(f"recording {path}: {problem}")
         return path
 
-    def _fail_file(self, why: str, flush: bool = False) -> None:
-        """Stop the recording after a failure (``flush``: what is pending is written first)."""
+    def _fail_file(self, why: str, flush: bool = False, kept: bool = True) -> None:
+        """Stop the recording after a fault (``flush``: pending data first; ``kept``: file left)."""
         path, out = self._file_path, self._file
         if flush and out is not None:
             self._collect()
             out.events.append((self._snap.step, f"recording stopped: {why}", "ERROR"))
             self._flush_output(out)
         self._close_file()
-        self._error(f"recording stopped ({why}); the file so far is kept: {path}")
+        tail = f"the file so far is kept: {path}" if kept else f"the file is gone: {path}"
+        self._error(f"recording stopped ({why}); {tail}")
 
-    def _check_space_due(self) -> None:
-        """Every few seconds: stop the recording (pending data written) when its disk fills."""
-        if self._file is not None and time.monotonic() >= self._next_space_check:
+    def _check_file(self) -> None:
+        """Stop the recording at once when its writer failed (disk full, file or directory
+        removed: what was written stays readable), or, checked every few seconds, when its
+        disk fills up (pending data written first)."""
+        fault = self._writer.poll() if self._writer is not None else None
+        if fault is not None:
+            self.write_fault_at_s = fault.at_s
+            self._fail_file(fault.message, kept=fault.file_kept)
+        elif self._file is not None and time.monotonic() >= self._next_space_check:
             self._next_space_check = time.monotonic() + _SPACE_CHECK_S
             try:
                 folder = self._file_path.parent if self._file_path else Path(".")
@@ -445,6 +448,7 @@ class Telemetry:
         """
         t0 = time.thread_time()
         with self._lock:
+            self._check_file()
             ready = [
                 out
                 for out in self._outputs()
@@ -453,7 +457,6 @@ class Telemetry:
             if not ready:
                 return 0
             self._collect()
-            self._check_space_due()
             for out in ready:
                 if out is not self._live and out is not self._file:
                     continue  # closed just now (a failure)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -17,6 +18,7 @@ import viser
 
 from ..telemetry.params import TelemetryError, TelemetryParams
 from ..telemetry.stream import Telemetry
+from .ordered import CommandLane, ordered_callback
 from .reveal import Elements, Reveals
 
 __all__ = ["RerunPanel", "attach_telemetry"]
@@ -40,6 +42,10 @@ class RerunPanel:
     ) -> None:
         self.server = server
         self.telemetry = telemetry
+        self._failure = ""
+        """Why the last recording stopped on its own (disk full, ...), until the next start."""
+        self._on_error_before = telemetry.on_error
+        telemetry.on_error = self._on_telemetry_error
         gui = server.gui
         declared = Elements() if elements is None else elements
 
@@ -56,8 +62,17 @@ class RerunPanel:
                 "record", gui.add_checkbox("Record .rrd", initial_value=telemetry.recording)
             )
             self.status = add("status", gui.add_markdown(self._status_text()))
-        self.live.on_update(self._on_live)
-        self.record.on_update(self._on_record)
+        # Starting a viewer or a file may block: in the server's lane, in the clients' order,
+        # with the value each message set.
+        lane = CommandLane.of(server)
+        self.live.on_update(
+            ordered_callback(lambda _e: lane.hand_off(partial(self._on_live, str(self.live.value))))
+        )
+        self.record.on_update(
+            ordered_callback(
+                lambda _e: lane.hand_off(partial(self._on_record, bool(self.record.value)))
+            )
+        )
 
     def _link_text(self) -> str:
         url = self.telemetry.viewer_url
@@ -68,6 +83,7 @@ class RerunPanel:
     def _status_text(self, error: str = "") -> str:
         path = self.telemetry.recording_path
         text = f"Recording to `{path}`" if path is not None else "Not recording"
+        error = error or self._failure
         return f"{text}\n\n**{error}**" if error else text
 
     def _notify(self, title: str, body: str) -> None:
@@ -75,8 +91,18 @@ class RerunPanel:
             with contextlib.suppress(Exception):
                 client.add_notification(title, body, auto_close_seconds=6.0)
 
-    def _on_live(self, _event: Any) -> None:
-        mode = str(self.live.value)
+    def _on_telemetry_error(self, text: str) -> None:
+        """An output failed after it started (telemetry's thread): a notification, the status
+        line, and the Record toggle off when the recording stopped."""
+        if self._on_error_before is not None:
+            self._on_error_before(text)
+        if self.record.value and not self.telemetry.recording:  # it stopped on its own
+            self._failure = text
+            self.record.value = False
+        self._notify("Rerun telemetry", text)
+        self.status.content = self._status_text()
+
+    def _on_live(self, mode: str) -> None:
         try:
             self.telemetry.set_live(mode)
         except (TelemetryError, ValueError) as error:
@@ -84,11 +110,12 @@ class RerunPanel:
             self.live.value = "off"
         self.link.content = self._link_text()
 
-    def _on_record(self, _event: Any) -> None:
+    def _on_record(self, on: bool) -> None:
         error = ""
-        if self.record.value:
+        if on:
             try:
                 self.telemetry.start_recording()
+                self._failure = ""
             except TelemetryError as exc:
                 error = str(exc)
                 self._notify("Recording failed", error)

@@ -9,12 +9,22 @@ Every flag comes from a frozen dataclass: the subcommand's own fields plus the n
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import tyro
 
+from .core.inputs import (
+    InputError,
+    check_bindable,
+    check_output_dir,
+    check_output_file,
+    check_port,
+    prepare_output_dir,
+    prepare_output_file,
+)
 from .core.params import SessionParams
 from .study.protocol import StudyModeParams
 
@@ -26,8 +36,13 @@ class Demo:
     """Start the interactive browser demo (viser): drag the human hand, switch objects."""
 
     host: str = "127.0.0.1"
-    """Interface to bind. 127.0.0.1 keeps the demo on this machine; 0.0.0.0 lets anyone on
-    the network drive the simulation (:func:`cocarry.app.web.demo.start_demo` prints a warning)."""
+    """Interface to bind. 127.0.0.1 keeps the demo on this machine; any other (0.0.0.0) lets
+    the network reach it: the page then requires an access token, printed in its URL, and
+    :func:`cocarry.app.web.demo.start_demo` prints a warning (docs/exposing.md)."""
+    token: str | None = None
+    """Access token the page and its websocket require (8 to 256 characters from A-Z a-z 0-9
+    . _ ~ -); default: a random one per run off loopback, none on loopback. Given, it is
+    required on loopback too."""
     port: int = 8080
     """TCP port of the web server."""
     speed: float = 1.0
@@ -52,21 +67,53 @@ class Demo:
     session: SessionParams = dataclasses.field(default_factory=SessionParams)
     """Object, controller and every control-law parameter."""
 
+    def __post_init__(self) -> None:
+        check_port(self.port)
+        check_bindable(self.host)
+        if not 0.0 < self.speed <= 8.0:
+            raise ValueError(f"--speed must be in (0, 8], e.g. 0.25, 0.5, 1 or 2; got {self.speed}")
+        if not (math.isfinite(self.render_hz) and 1.0 <= self.render_hz <= 120.0):
+            raise ValueError(f"--render-hz must be in [1, 120] Hz, got {self.render_hz}")
+        if self.rerun_url is not None:
+            from .telemetry.params import check_url
+
+            check_url(self.rerun_url)
+        if self.record is not None:
+            check_output_file(self.record, "--record", suffix=".rrd")
+        check_output_dir(self.recordings_dir, "--recordings-dir")
+        if self.study is not None:
+            check_output_dir(self.study, "--study")
+
     def run(self) -> int:
         """Run the demo until Ctrl-C (a non-loopback ``host`` gets start_demo's warning)."""
+        from .web.access import validate_token
         from .web.demo import run_demo
 
+        if self.token is not None:
+            try:
+                validate_token(self.token)
+            except ValueError as error:
+                print(f"cocarry demo: --token: {error}", file=sys.stderr)
+                return 2
+        if self.record is not None:
+            prepare_output_file(self.record, "--record")
         if self.study is not None:
+            prepare_output_dir(self.study, "--study")
             from .study.panel import run_study_demo
+            from .study.rows import StudyFileError
 
-            return run_study_demo(
-                self.study,
-                host=self.host,
-                port=self.port,
-                params=self.session,
-                study=self.study_params,
-                render_hz=self.render_hz,
-            )
+            try:
+                return run_study_demo(
+                    self.study,
+                    host=self.host,
+                    port=self.port,
+                    params=self.session,
+                    study=self.study_params,
+                    render_hz=self.render_hz,
+                    token=self.token,
+                )
+            except StudyFileError as error:  # e.g. files of another version in the folder
+                raise InputError(f"--study {str(self.study)!r}: {error}") from None
         telemetry = None
         if self.rerun != "off" or self.record is not None:
             from .telemetry.params import TelemetryParams
@@ -84,6 +131,7 @@ class Demo:
             render_hz=self.render_hz,
             telemetry=telemetry,
             record=self.record,
+            token=self.token,
         )
 
 
@@ -113,7 +161,14 @@ def main(argv: list[str] | None = None) -> int:
     options = tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, cls in commands.items())
     union: Any = Union[options]  # noqa: UP007 (a runtime-built union)
     cmd = tyro.cli(union, args=argv, config=(tyro.conf.OmitSubcommandPrefixes,))
-    return int(cmd.run())
+    name = next(n for n, cls in commands.items() if isinstance(cmd, cls))
+    try:
+        return int(cmd.run())
+    except (InputError, OSError) as error:
+        # A value the dataclass could not judge (a folder /proc refuses, a file that vanished,
+        # a full disk): one line, exit 2. Other exceptions are bugs and keep their traceback.
+        print(f"cocarry {name}: {error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -45,3 +46,14 @@ def test_unknown_names_list_the_valid_ones(flag: str, value: str, valid: str) ->
 
 def test_demo_defaults_bind_loopback() -> None:
     assert Demo().host == "127.0.0.1"
+
+
+def test_demo_values_are_checked_when_built(tmp_path: Path) -> None:
+    """The demo's flags are judged before anything starts (the CLI turns these into exit 2)."""
+    with pytest.raises(ValueError, match=r"--port must be in \[0, 65535\]"):
+        Demo(port=99999)
+    (tmp_path / "file.txt").write_text("x")
+    with pytest.raises(ValueError, match="is not a folder"):
+        Demo(record=tmp_path / "file.txt" / "run.rrd")
+    assert Demo(port=0, record=tmp_path / "new" / "run.rrd").port == 0
+    assert not (tmp_path / "new").exists()  # judged, not created, when built

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.inputs import check_output_dir, prepare_output_dir
 from ..core.jsonfile import write_json
 from ..core.params import check_controller, check_object
 from ..paper.path import INTERVAL_NAMES, PathParams
@@ -314,15 +315,20 @@ class Study:
             raise ValueError(f"controllers must be distinct and non-empty, got {self.controllers}")
         for c in self.controllers:
             check_controller(c)
-        if not (self.subjects >= 1 and self.reps >= 1 and self.workers >= 0):
-            raise ValueError(
-                f"need subjects >= 1, reps >= 1, workers >= 0; got {self.subjects}, "
-                f"{self.reps}, {self.workers}"
-            )
+        for flag, value, low in (
+            ("--subjects", self.subjects, 1),
+            ("--reps", self.reps, 1),
+            ("--workers", self.workers, 0),
+        ):
+            if value < low:
+                raise ValueError(f"{flag} must be >= {low}, got {value}")
         if self.backend not in BACKENDS:
             raise ValueError(f"unknown backend {self.backend!r}; valid: {', '.join(BACKENDS)}")
         if not (math.isfinite(self.scale) and 0 < self.scale <= 3):
-            raise ValueError(f"scale must be in (0, 3], got {self.scale}")
+            raise ValueError(f"--scale must be in (0, 3], got {self.scale}")
+        if self.population_seed < 0:
+            raise ValueError(f"--population-seed must be >= 0, got {self.population_seed}")
+        check_output_dir(self.out, "--out")
 
     def specs(self) -> list[TrialSpec]:
         """Every trial, rep-major (early results cover every subject)."""
@@ -348,8 +354,7 @@ class Study:
 
     def run(self) -> int:
         """Run every trial, write the outputs, print the tables; returns the exit status."""
-        out = Path(self.out)
-        out.mkdir(parents=True, exist_ok=True)
+        out = prepare_output_dir(self.out, "--out")
         specs = self.specs()
         workers = self.workers or os.cpu_count() or 1
         t0 = time.perf_counter()

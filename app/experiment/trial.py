@@ -20,6 +20,13 @@ from typing import Annotated, Any
 
 import tyro
 
+from ..core.inputs import (
+    InputError,
+    check_output_dir,
+    check_output_file,
+    prepare_output_dir,
+    prepare_output_file,
+)
 from ..core.params import SessionParams, check_controller, check_object
 from ..core.session import Session
 from ..paper.metrics import step_rows_metrics, step_rows_moving_alpha
@@ -196,7 +203,7 @@ class _Recorder:
             try:
                 self.recorder.start(self.file)
             except self._error_cls as error:
-                raise RuntimeError(f"cannot record to {self.file}: {error}") from error
+                raise InputError(f"--record {str(self.file)!r}: {error}") from error
         self.recorder.on_step()
 
     def close(self) -> None:
@@ -234,17 +241,28 @@ class Trial:
         check_object(self.object)
         check_controller(self.controller)
         if self.subject < 1:
-            raise ValueError(f"subject must be >= 1, got {self.subject}")
+            raise ValueError(f"--subject must be >= 1, got {self.subject}")
+        for flag, value in (("--seed", self.seed), ("--population-seed", self.population_seed)):
+            if value < 0:
+                raise ValueError(f"{flag} must be >= 0, got {value}")
         if not (math.isfinite(self.scale) and 0 < self.scale <= 3):
-            raise ValueError(f"scale must be in (0, 3], got {self.scale}")
-        if self.record is not None and Path(self.record).suffix != ".rrd":
-            raise ValueError(f"--record needs a .rrd file, got {str(self.record)!r}")
+            raise ValueError(f"--scale must be in (0, 3], got {self.scale}")
+        check_output_dir(self.out, "--out")
+        if self.record is not None:
+            check_output_file(self.record, "--record", suffix=".rrd")
 
     def _plane_offset_m(self) -> float:
         return make_subject(self.subject, self.population_seed).for_trial(self.seed).plane_offset_m
 
     def run(self) -> int:
-        """Run, write the files, print a summary line; returns the exit status."""
+        """Run, write the files, print a summary line; returns the exit status.
+
+        Raises:
+            InputError: ``out`` or ``record`` cannot be written (checked before the trial).
+        """
+        if self.record is not None:
+            prepare_output_file(self.record, "--record")
+        prepare_output_dir(self.out, "--out")
         path = self.path.scaled(self.scale)
         recorder: _Recorder | None = None
         if self.record is not None:

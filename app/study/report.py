@@ -9,6 +9,7 @@ item) add a section and ``fig7_questionnaires.png`` (the paper's Fig. 7).
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
 import os
@@ -21,6 +22,7 @@ import numpy as np
 import tyro
 
 from ...controllers.aci import CONTROLLER_NAMES
+from ..core.inputs import check_input_dir, check_output_dir, prepare_output_dir
 from ..core.jsonfile import write_json
 from ..experiment.report import summary_markdown, write_figures
 from ..experiment.stats import sign_test, significance_stars, summarize
@@ -229,16 +231,30 @@ class StudyReport:
     out: Path | None = None
     """Where to write the report; None: the study directory."""
 
+    def __post_init__(self) -> None:
+        check_input_dir(self.directory, "DIRECTORY")
+        check_output_dir(self.directory if self.out is None else self.out, "--out")
+
     def run(self) -> int:
         """Write the report and print the tables; exit status 0, 1 without a valid trial,
-        2 when the directory is not a study directory."""
+        2 when the directory is not a study directory or its files cannot be read.
+
+        Raises:
+            InputError: ``out`` cannot be written.
+        """
         try:
             summary = study_summary(self.directory)
         except StudyFileError as error:
             print(f"cocarry study-report: {error}", file=sys.stderr)
             return 2
-        out = Path(self.directory if self.out is None else self.out)
-        out.mkdir(parents=True, exist_ok=True)
+        except (UnicodeDecodeError, csv.Error) as error:  # e.g. a binary file named trials.csv
+            print(
+                f"cocarry study-report: the files in {str(self.directory)!r} are not CSV text "
+                f"({error})",
+                file=sys.stderr,
+            )
+            return 2
+        out = prepare_output_dir(self.directory if self.out is None else self.out, "--out")
         write_json(out / "summary.json", summary)
         names = ", ".join(f"{k} = {p}" for k, p in enumerate(summary["participants"], start=1))
         text = (

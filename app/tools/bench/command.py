@@ -6,6 +6,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from ...core.inputs import check_output_file, prepare_output_file
 from ...core.jsonfile import write_json
 from .config import BenchConfig
 from .report import format_report
@@ -23,15 +24,23 @@ class Bench:
     quick: bool = False
     """Few repetitions (< 20 s): a smoke run, not a measurement to quote."""
 
+    def __post_init__(self) -> None:
+        if self.json is not None:
+            check_output_file(self.json, "--json")
+
     def run(self) -> int:
-        """Run, print the table (and write the JSON, NaN and inf as null); returns 0."""
+        """Run, print the table (and write the JSON, NaN and inf as null); returns 0.
+
+        Raises:
+            InputError: ``json`` cannot be written (checked before the run).
+        """
+        if self.json is not None:
+            prepare_output_file(self.json, "--json")
         cfg = BenchConfig.quick() if self.quick else BenchConfig.full()
         report = run_bench(cfg, log=lambda text: print(f"... {text}", file=sys.stderr, flush=True))
         print(format_report(report), flush=True)
         if self.json is not None:
-            path = Path(self.json)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            write_json(path, report)
+            write_json(Path(self.json), report)
         return 0
 
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ...core.inputs import check_output_dir, prepare_output_dir
 from ...core.net import free_port
 from ...core.params import SessionParams
 from .clients import ClientPool
@@ -66,6 +67,10 @@ class Soak:
     """Fraction of parameter events with an invalid value (M = 0, eps <= 0, ...), in [0, 1]."""
     max_memory_growth: float = 0.05
     """Largest allowed RSS growth from the end of the warm-up to the end [-]."""
+    max_rotation_growth_mb: float = 1.0
+    """Largest allowed RSS growth per recording rotation after the warm-up [MB], > 0,
+    measured with no file open (:func:`~.report.growth_per_rotation_mb`; needs
+    :data:`~.report.MIN_ROTATION_SAMPLES` rotations, the final close included)."""
     warmup_fraction: float = 0.2
     """Share of ``minutes`` spent soaking before the memory baseline is taken [-], in [0, 1)
     (first-use allocations are not growth), at most ``warmup_max_minutes``."""
@@ -86,13 +91,24 @@ class Soak:
         for name in ("bad_fraction", "invalid_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        if not self.max_memory_growth > 0:
-            raise ValueError(f"max_memory_growth must be > 0, got {self.max_memory_growth}")
+        for name in ("max_memory_growth", "max_rotation_growth_mb"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 < self.speed <= 8.0:
+            raise ValueError(f"speed must be in (0, 8], e.g. 0.25, 0.5, 1 or 2; got {self.speed}")
+        if self.recordings_dir:
+            check_output_dir(self.recordings_dir, "--recordings-dir")
         if not (0.0 <= self.warmup_fraction < 1.0 and self.warmup_max_minutes >= 0.0):
             raise ValueError("warmup_fraction must be in [0, 1) and warmup_max_minutes >= 0")
 
     def run(self) -> int:
-        """Run the soak, print the figures and the checks; 0 when all passed, else 1."""
+        """Run the soak, print the figures and the checks; 0 when all passed, else 1.
+
+        Raises:
+            InputError: ``recordings_dir`` cannot be written (checked before the soak).
+        """
+        if self.record and self.recordings_dir:
+            prepare_output_dir(self.recordings_dir, "--recordings-dir")
         report = self.execute(out=sys.stdout)
         print(report.summary(), flush=True)
         return 0 if report.ok else 1
@@ -111,6 +127,7 @@ class _SoakRun:
         self.rng = np.random.default_rng(soak.seed)
         self.report = SoakReport(soak.minutes, soak.seed, soak.clients)
         self.report.max_memory_growth = soak.max_memory_growth
+        self.report.max_rotation_growth_mb = soak.max_rotation_growth_mb
         self.recordings = Recordings(self.report, self._say)
         self.t_start = time.monotonic()
 
@@ -137,6 +154,7 @@ class _SoakRun:
             warm_s = min(soak.warmup_max_minutes * 60.0, soak.warmup_fraction * total_s)
             self._tour()
             self._soak(warm_s)
+            self.recordings.measuring = True  # from this rotation on: growth per rotation
             self.recordings.new_file()  # baseline and final both with a fresh (or no) file
             r.rss_baseline_mb = rss_mb()
             r.warmup_s = warm_s

@@ -4,14 +4,45 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
+import statistics
+from collections.abc import Sequence
 
 from .process import LOOPBACK_IPS
 from .recordings import RecordingCheck
 
-__all__ = ["KEPT_ERRORS", "ErrorCounter", "SoakReport"]
+__all__ = [
+    "KEPT_ERRORS",
+    "MIN_ROTATION_SAMPLES",
+    "ErrorCounter",
+    "SoakReport",
+    "growth_per_rotation_mb",
+]
 
 KEPT_ERRORS = 20
 """Error messages kept for the summary (the counts go on)."""
+
+MIN_ROTATION_SAMPLES = 3
+"""RSS samples (rotations after the warm-up, the final close included) needed to judge the
+growth per rotation; with fewer the check is reported as not measured."""
+
+
+def growth_per_rotation_mb(rss_mb: Sequence[float]) -> float:
+    """How much the RSS grows per recording rotation [MB]: the Theil-Sen slope (the median of
+    the slopes between every two samples) of ``rss_mb`` against the rotation number.
+
+    A leak of a fixed size per file (rerun 0.41's default blueprint kept ≈ 2.3 MB per
+    recording) is a steady slope; a single jump (a first use after the warm-up) or one noisy
+    sample moves the median little. NaN with fewer than :data:`MIN_ROTATION_SAMPLES` samples.
+
+    Args:
+        rss_mb: RSS [MB] with no file open, once per rotation, in order.
+    """
+    n = len(rss_mb)
+    if n < MIN_ROTATION_SAMPLES:
+        return math.nan
+    slopes = [(rss_mb[j] - rss_mb[i]) / (j - i) for i in range(n) for j in range(i + 1, n)]
+    return float(statistics.median(slopes))
 
 
 @dataclasses.dataclass
@@ -59,6 +90,10 @@ class SoakReport:
     rss_final_open_mb: float = 0.0
     """At the end, before the last recording was closed."""
     max_memory_growth: float = 0.05
+    rotation_rss_mb: list[float] = dataclasses.field(default_factory=list)
+    """RSS [MB] with no recording open, at every rotation from the end of the warm-up on and
+    after the last file was closed (what :func:`growth_per_rotation_mb` reads)."""
+    max_rotation_growth_mb: float = 1.0
     recording_note: str = ""
     recordings: list[RecordingCheck] = dataclasses.field(default_factory=list)
     recordings_started: int = 0
@@ -89,6 +124,11 @@ class SoakReport:
             return 0.0
         return self.rss_final_mb / self.rss_baseline_mb - 1.0
 
+    @property
+    def rotation_growth_mb(self) -> float:
+        """RSS growth per recording rotation after the warm-up [MB]; NaN: too few rotations."""
+        return growth_per_rotation_mb(self.rotation_rss_mb)
+
     def checks(self) -> dict[str, bool]:
         """Each pass/fail criterion by name."""
         lost = self.recordings_started - sum(1 for r in self.recordings if r.ok)
@@ -98,6 +138,9 @@ class SoakReport:
             f"memory growth < {100 * self.max_memory_growth:g} %": (
                 self.memory_growth < self.max_memory_growth
             ),
+            f"memory per rotation < {self.max_rotation_growth_mb:g} MB": not (
+                self.rotation_growth_mb >= self.max_rotation_growth_mb
+            ),  # not measured (NaN: too few rotations) passes; the summary says so
             "every recording loads (none lost)": lost == 0 and self.telemetry_errors == 0,
             "control loop alive": self.loop_alive,
             "listening on loopback only": all(ip in LOOPBACK_IPS for ip, _ in self.listening),
@@ -137,6 +180,7 @@ class SoakReport:
             "  RSS trend         "
             + " ".join(f"{m:.0f}:{mb:.0f}" for m, mb in self.rss_trend[:40])
             + f" (min:MB; baseline after a {self.warmup_s:.0f} s warm-up)",
+            f"  RSS per rotation  {self._rotation_text()}",
             f"  recordings        {self.recordings_started} started, {loaded} load "
             f"({size_mb:.1f} MB){'; ' + self.recording_note if self.recording_note else ''}",
             f"  listening         {', '.join(f'{ip}:{port}' for ip, port in self.listening)}",
@@ -153,6 +197,18 @@ class SoakReport:
             + ", ".join(f"{name} {'OK' if ok else 'FAILED'}" for name, ok in self.checks().items())
         )
         return "\n".join(lines)
+
+    def _rotation_text(self) -> str:
+        """The summary's line on the growth per rotation and its samples."""
+        samples = " ".join(f"{mb:.1f}" for mb in self.rotation_rss_mb[:40])
+        n = len(self.rotation_rss_mb)
+        growth = self.rotation_growth_mb
+        if math.isnan(growth):
+            return (
+                f"not measured ({n} sample(s) with no file open, needs "
+                f"{MIN_ROTATION_SAMPLES}){': ' + samples if samples else ''}"
+            )
+        return f"{growth:+.2f} MB per rotation over {n} samples with no file open: {samples} MB"
 
 
 class ErrorCounter(logging.Handler):

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .process import rss_mb
 from .recordings import verify_recording
 from .report import SoakReport
 
@@ -35,6 +36,9 @@ class Recordings:
         self.rotate_s = 0.0
         self.next_rotation = float("inf")
         """When the next file starts (``time.monotonic`` [s])."""
+        self.measuring = False
+        """Whether every rotation adds the RSS between two files to
+        ``report.rotation_rss_mb`` (from the end of the warm-up on)."""
 
     def start(self, session: Any, record: bool, folder: str, rotate_minutes: float) -> None:
         """Start telemetry into ``folder`` ('' = a temporary one) and its first file."""
@@ -72,6 +76,7 @@ class Recordings:
         path = tel.stop_recording()
         if path is not None:
             self.paths.append(Path(path))
+        self._sample()
         new = tel.start_recording()
         self.report.recordings_started += 1
         self.say(f"recording {new}")
@@ -92,6 +97,14 @@ class Recordings:
                 self.paths.append(Path(path))
         except Exception as error:
             self.telemetry_error(f"close failed: {error}")
+        else:
+            self._sample()
+
+    def _sample(self) -> None:
+        """The RSS with no file open into the report, once the warm-up is over: what a file
+        leaves behind for good shows here, not the memory an open file holds until closed."""
+        if self.measuring:
+            self.report.rotation_rss_mb.append(rss_mb())
 
     def verify(self) -> None:
         """Load every file into the report; remove the temporary folder if all loaded."""

@@ -11,7 +11,8 @@ sideways):
     c = max(c_min, r · k)     [N·m·s/rad]
 
 ``c >= k · dt`` keeps even the stiffest chain stable at dt = 2 ms (under ``implicitfast``; the
-full world uses ``discrete``, see :mod:`cocarry.scenes.world`). Sag, buckling on push and a taut
+full world uses ``discrete``, see :mod:`cocarry.scenes.world`); the floor ``c_min`` keeps a soft
+chain in compression from folding faster than the step resolves. Sag, buckling on push and a taut
 rope on pull come from this physics, not from scripted forces (``tests/test_objects.py`` checks
 a cantilever against the discrete beam ``P l³/EI Σ j²`` within 1 %). Presets ``rigid``,
 ``partial``, ``rope`` sit at deformability d = 0, 0.5, 1; ``log EI`` is linear in d between
@@ -70,8 +71,11 @@ class ObjectParams:
     """Bending stiffness about the local z axis (sideways) [N·m²]."""
     damping_per_stiffness_s: float = 0.01
     """Joint damping per unit joint stiffness r in ``c = max(c_min, r k)`` [s]."""
-    min_damping_nms_rad: float = 0.005
-    """Lower bound c_min of the joint damping [N·m·s/rad]."""
+    min_damping_nms_rad: float = 0.05
+    """Lower bound c_min of the joint damping [N·m·s/rad]: internal friction of a soft chain.
+    It bounds how fast a light chain in compression folds (zig-zag growth ≈ P l / (c + I/dt)
+    per step); a tenth of it lets the rope fold faster than the 2 ms step resolves after a
+    switch under load (``docs/calibration.md``, "The rope's hinge damping")."""
     marker_inset_m: float = 0.05
     """Distance of the marker sites in from each end [m]."""
     hold_slack_m: float = 0.0

@@ -93,7 +93,7 @@ def test_joint_stiffness_and_damping_rule() -> None:
     assert k_v == pytest.approx(0.7 * 16 / 1.1)
     assert k_l == pytest.approx(120.0 * 16 / 1.1)
     assert joint_damping(p, k_l) == pytest.approx(0.01 * k_l)
-    assert joint_damping(p, 1e-3) == pytest.approx(0.005)  # floor c_min
+    assert joint_damping(p, 1e-3) == pytest.approx(0.05)  # floor c_min
 
 
 def test_chain_structure() -> None:

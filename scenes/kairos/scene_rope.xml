@@ -139,64 +139,64 @@
                           <site name="obj_end_robot" size="0.008" group="4"/>
                           <site name="marker_robot" size="0.021" pos="0.05 0 0" group="2" rgba="0.1 0.8 0.3 1"/>
                           <body name="obj_seg1" pos="0.06875 0 0">
-                            <joint name="obj_jv1" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                            <joint name="obj_jl1" stiffness="0.0145455" damping="0.005"/>
+                            <joint name="obj_jv1" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                            <joint name="obj_jl1" stiffness="0.0145455" damping="0.05"/>
                             <geom name="obj_geom1" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                             <body name="obj_seg2" pos="0.06875 0 0">
-                              <joint name="obj_jv2" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                              <joint name="obj_jl2" stiffness="0.0145455" damping="0.005"/>
+                              <joint name="obj_jv2" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                              <joint name="obj_jl2" stiffness="0.0145455" damping="0.05"/>
                               <geom name="obj_geom2" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                               <body name="obj_seg3" pos="0.06875 0 0">
-                                <joint name="obj_jv3" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                <joint name="obj_jl3" stiffness="0.0145455" damping="0.005"/>
+                                <joint name="obj_jv3" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                <joint name="obj_jl3" stiffness="0.0145455" damping="0.05"/>
                                 <geom name="obj_geom3" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                 <body name="obj_seg4" pos="0.06875 0 0">
-                                  <joint name="obj_jv4" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                  <joint name="obj_jl4" stiffness="0.0145455" damping="0.005"/>
+                                  <joint name="obj_jv4" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                  <joint name="obj_jl4" stiffness="0.0145455" damping="0.05"/>
                                   <geom name="obj_geom4" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                   <body name="obj_seg5" pos="0.06875 0 0">
-                                    <joint name="obj_jv5" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                    <joint name="obj_jl5" stiffness="0.0145455" damping="0.005"/>
+                                    <joint name="obj_jv5" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                    <joint name="obj_jl5" stiffness="0.0145455" damping="0.05"/>
                                     <geom name="obj_geom5" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                     <body name="obj_seg6" pos="0.06875 0 0">
-                                      <joint name="obj_jv6" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                      <joint name="obj_jl6" stiffness="0.0145455" damping="0.005"/>
+                                      <joint name="obj_jv6" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                      <joint name="obj_jl6" stiffness="0.0145455" damping="0.05"/>
                                       <geom name="obj_geom6" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                       <body name="obj_seg7" pos="0.06875 0 0">
-                                        <joint name="obj_jv7" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                        <joint name="obj_jl7" stiffness="0.0145455" damping="0.005"/>
+                                        <joint name="obj_jv7" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                        <joint name="obj_jl7" stiffness="0.0145455" damping="0.05"/>
                                         <geom name="obj_geom7" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                         <body name="obj_seg8" pos="0.06875 0 0">
-                                          <joint name="obj_jv8" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                          <joint name="obj_jl8" stiffness="0.0145455" damping="0.005"/>
+                                          <joint name="obj_jv8" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                          <joint name="obj_jl8" stiffness="0.0145455" damping="0.05"/>
                                           <geom name="obj_geom8" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                           <body name="obj_seg9" pos="0.06875 0 0">
-                                            <joint name="obj_jv9" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                            <joint name="obj_jl9" stiffness="0.0145455" damping="0.005"/>
+                                            <joint name="obj_jv9" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                            <joint name="obj_jl9" stiffness="0.0145455" damping="0.05"/>
                                             <geom name="obj_geom9" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                             <body name="obj_seg10" pos="0.06875 0 0">
-                                              <joint name="obj_jv10" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                              <joint name="obj_jl10" stiffness="0.0145455" damping="0.005"/>
+                                              <joint name="obj_jv10" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                              <joint name="obj_jl10" stiffness="0.0145455" damping="0.05"/>
                                               <geom name="obj_geom10" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                               <body name="obj_seg11" pos="0.06875 0 0">
-                                                <joint name="obj_jv11" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                                <joint name="obj_jl11" stiffness="0.0145455" damping="0.005"/>
+                                                <joint name="obj_jv11" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                                <joint name="obj_jl11" stiffness="0.0145455" damping="0.05"/>
                                                 <geom name="obj_geom11" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                                 <body name="obj_seg12" pos="0.06875 0 0">
-                                                  <joint name="obj_jv12" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                                  <joint name="obj_jl12" stiffness="0.0145455" damping="0.005"/>
+                                                  <joint name="obj_jv12" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                                  <joint name="obj_jl12" stiffness="0.0145455" damping="0.05"/>
                                                   <geom name="obj_geom12" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                                   <body name="obj_seg13" pos="0.06875 0 0">
-                                                    <joint name="obj_jv13" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                                    <joint name="obj_jl13" stiffness="0.0145455" damping="0.005"/>
+                                                    <joint name="obj_jv13" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                                    <joint name="obj_jl13" stiffness="0.0145455" damping="0.05"/>
                                                     <geom name="obj_geom13" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                                     <body name="obj_seg14" pos="0.06875 0 0">
-                                                      <joint name="obj_jv14" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                                      <joint name="obj_jl14" stiffness="0.0145455" damping="0.005"/>
+                                                      <joint name="obj_jv14" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                                      <joint name="obj_jl14" stiffness="0.0145455" damping="0.05"/>
                                                       <geom name="obj_geom14" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                                       <body name="obj_seg15" pos="0.06875 0 0">
-                                                        <joint name="obj_jv15" stiffness="0.0145455" damping="0.005" axis="0 1 0"/>
-                                                        <joint name="obj_jl15" stiffness="0.0145455" damping="0.005"/>
+                                                        <joint name="obj_jv15" stiffness="0.0145455" damping="0.05" axis="0 1 0"/>
+                                                        <joint name="obj_jl15" stiffness="0.0145455" damping="0.05"/>
                                                         <geom name="obj_geom15" size="0.015 0.034375" pos="0.034375 0 0" quat="0.707107 0 -0.707107 0" type="capsule" contype="4" conaffinity="1" group="1" rgba="0.9 0.8 0.35 1" mass="0.015625"/>
                                                         <site name="obj_end_human" size="0.008" pos="0.06875 0 0" group="4"/>
                                                         <site name="marker_human" size="0.021" pos="0.01875 0 0" group="2" rgba="0.1 0.8 0.3 1"/>

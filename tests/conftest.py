@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import signal
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -32,6 +33,15 @@ from cocarry.app.core.snapshot import Snapshot
 from cocarry.app.tools.wsclient import ViserClient, connect, wait_until
 from cocarry.app.web.demo import RunningDemo, start_demo
 from cocarry.app.web.panel import DemoUI
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ctrl-C as Python's own handler: a runner started in the background inherits SIGINT
+    ignored, and so would every demo or recorder the tests start and then stop with SIGINT."""
+    del config
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 FastParams = Callable[..., SessionParams]
 """Type of the ``fast_params`` fixture: ``fast_params(**overrides) -> SessionParams``."""

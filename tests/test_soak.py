@@ -9,6 +9,7 @@ come and go (sometimes mid-drag), random drags with bad values, switches, parame
 from __future__ import annotations
 
 import io
+import mmap
 from pathlib import Path
 
 import pytest
@@ -127,11 +128,15 @@ class _LeakyTelemetry:
         return None
 
     def start_recording(self) -> str:
-        import numpy as np
-
         self.files += 1
         if self.leak_mb:
-            self.kept.append(np.ones(int(self.leak_mb * 2**20 / 8)))  # touched: resident
+            # A fresh anonymous mapping, every page written: resident whatever the allocator
+            # already holds (a malloc'd block may reuse freed, already resident memory).
+            size = int(self.leak_mb * 2**20)
+            block = mmap.mmap(-1, size)
+            for offset in range(0, size, mmap.PAGESIZE):
+                block[offset] = 1
+            self.kept.append(block)
         return f"file{self.files}.rrd"
 
     def close(self) -> None:

@@ -26,6 +26,7 @@ from .core.inputs import (
     prepare_output_file,
 )
 from .core.params import SessionParams
+from .core.runner import check_speed
 from .study.protocol import StudyModeParams
 
 __all__ = ["Demo", "main"]
@@ -70,8 +71,7 @@ class Demo:
     def __post_init__(self) -> None:
         check_port(self.port)
         check_bindable(self.host)
-        if not 0.0 < self.speed <= 8.0:
-            raise ValueError(f"--speed must be in (0, 8], e.g. 0.25, 0.5, 1 or 2; got {self.speed}")
+        check_speed(self.speed, "--speed")
         if not (math.isfinite(self.render_hz) and 1.0 <= self.render_hz <= 120.0):
             raise ValueError(f"--render-hz must be in [1, 120] Hz, got {self.render_hz}")
         if self.rerun_url is not None:

@@ -14,12 +14,19 @@ import threading
 import time
 from typing import Protocol
 
-__all__ = ["SPEEDS", "SessionRunner", "Steppable"]
+__all__ = ["SPEEDS", "SessionRunner", "Steppable", "check_speed"]
 
 _LOG = logging.getLogger(__name__)
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0)
 """Simulation speeds offered in the UI (simulated seconds per wall second)."""
+
+
+def check_speed(speed: float, name: str = "speed") -> float:
+    """``speed`` (simulated s per wall s) as a float; ValueError unless in (0, 8]."""
+    if not (0.0 < float(speed) <= 8.0):
+        raise ValueError(f"{name} must be in (0, 8], e.g. 0.25, 0.5, 1 or 2; got {speed!r}")
+    return float(speed)
 
 
 class Steppable(Protocol):
@@ -49,7 +56,7 @@ class SessionRunner:
 
     def __init__(self, session: Steppable, speed: float = 1.0, stats_window_s: float = 0.5):
         self.session = session
-        self._speed = self._check_speed(speed)
+        self._speed = check_speed(speed)
         self._stats_window_s = stats_window_s
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -62,12 +69,6 @@ class SessionRunner:
         self.deadline_misses = 0
         """Control periods that started later than one period behind schedule."""
 
-    @staticmethod
-    def _check_speed(speed: float) -> float:
-        if not (0.0 < float(speed) <= 8.0):
-            raise ValueError(f"speed must be in (0, 8], e.g. one of {SPEEDS}; got {speed!r}")
-        return float(speed)
-
     @property
     def speed(self) -> float:
         """Current speed factor."""
@@ -75,7 +76,7 @@ class SessionRunner:
 
     def set_speed(self, speed: float) -> None:
         """Change the speed factor; takes effect at the next step."""
-        self._speed = self._check_speed(speed)
+        self._speed = check_speed(speed)
 
     @property
     def running(self) -> bool:

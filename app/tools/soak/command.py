@@ -23,6 +23,7 @@ import numpy as np
 from ...core.inputs import check_output_dir, prepare_output_dir
 from ...core.net import free_port
 from ...core.params import SessionParams
+from ...core.runner import check_speed
 from .clients import ClientPool
 from .events import Events
 from .gestures import Gestures
@@ -94,8 +95,7 @@ class Soak:
         for name in ("max_memory_growth", "max_rotation_growth_mb"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not 0.0 < self.speed <= 8.0:
-            raise ValueError(f"speed must be in (0, 8], e.g. 0.25, 0.5, 1 or 2; got {self.speed}")
+        check_speed(self.speed)
         if self.recordings_dir:
             check_output_dir(self.recordings_dir, "--recordings-dir")
         if not (0.0 <= self.warmup_fraction < 1.0 and self.warmup_max_minutes >= 0.0):

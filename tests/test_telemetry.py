@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -600,3 +601,35 @@ def test_every_rotated_recording_carries_the_whole_blueprint(
     assert "/viewport" in entities[0] and "/time_panel" in entities[0]
     assert sum(e.startswith("/view/") for e in entities[0]) >= 5, entities[0]
     assert entities[1] == entities[0] and entities[2] == entities[0]
+
+
+def _recording_ids(path: Path) -> set[str]:
+    """The recording ids (not blueprint ids) in an .rrd, as rerun's own ``rrd print`` reads it."""
+    rerun = Path(sys.executable).parent / "rerun"
+    out = subprocess.run(
+        [str(rerun), "rrd", "print", str(path)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    return set(re.findall(r'StoreId\(\s*Recording,\s*"[^"]*",\s*"([^"]+)"', out.stdout))
+
+
+def test_rotated_recordings_are_parts_of_one_recording(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
+    """Every file of one telemetry comes from its one file stream (a stream per file costs
+    native memory for good): one recording id, and each file holds its own steps, in order."""
+    session = Session(fast_params())
+    tel = Telemetry(session, TelemetryParams(recordings_dir=str(tmp_path)))
+    paths = []
+    try:
+        for k in range(3):
+            paths.append(tel.start_recording())
+            _drive(session, tel, 0.1, t0_s=0.1 * k)
+            tel.stop_recording()
+    finally:
+        tel.close()
+    ids = [_recording_ids(p) for p in paths]
+    assert len(ids[0]) == 1 and ids[1] == ids[0] and ids[2] == ids[0], ids
+    steps = [_scalars(_read(p), "/aci/alpha")[0] for p in paths]
+    assert all(len(s) >= 5 for s in steps), [len(s) for s in steps]
+    assert steps[0][-1] < steps[1][0] and steps[1][-1] < steps[2][0]

@@ -1,8 +1,9 @@
 """One rerun output (live or file): its recording stream, cadences and queues.
 
-Each output is its own rerun recording (own recording id, own stream) with its own cadence.
-One stream with both sinks (``set_sinks``) was measured too: a second sink costs nearly what
-a second stream does (each sink encodes every chunk) and the file would get the live cadence's
+Each output is its own rerun recording (own recording id, own stream) with its own cadence;
+the files one after the other are sinks of one stream (``Telemetry._file_stream``). One
+stream with both sinks (``set_sinks``) was measured too: a second sink costs nearly what a
+second stream does (each sink encodes every chunk) and the file would get the live cadence's
 many small chunks. Every output opens with the same default blueprint
 (:class:`BlueprintSource`).
 """

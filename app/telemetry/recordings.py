@@ -23,12 +23,17 @@ from .outputs import disconnect
 from .params import TelemetryError
 
 __all__ = [
+    "SINK_STUCK",
     "check_space",
     "close_file_sink",
     "new_recording_file",
     "open_file_sink",
     "recording_name",
 ]
+
+
+SINK_STUCK = "rerun's file sink did not shut down; abandoned"
+"""The problem :func:`close_file_sink` reports when the stream is stuck (replace it)."""
 
 
 def _safe_name(text: str) -> str:
@@ -142,7 +147,7 @@ def close_file_sink(rec: RecordingStream, writer: FileWriter) -> list[str]:
     except Exception as error:
         problems.append(f"flush failed: {error}")
     if not disconnect(rec):
-        problems.append("rerun's file sink did not shut down; abandoned")
+        problems.append(SINK_STUCK)
     fault = writer.close()
     if fault is not None:
         problems.append(fault.message)

@@ -43,9 +43,9 @@ from .columns import Columns, extend, scalar_columns, scalar_layout
 from .events import notice_level, send_events
 from .filewriter import FileWriter
 from .kinematics import Frame, Kinematics, frame_values
-from .outputs import BlueprintSource, Output, close_stream, due, new_stream
+from .outputs import BlueprintSource, Output, close_stream, disconnect, due, new_stream
 from .params import LIVE_MODES, LiveMode, TelemetryError, TelemetryParams, TelemetryStats, check_url
-from .recordings import check_space, close_file_sink, new_recording_file, open_file_sink
+from .recordings import SINK_STUCK, check_space, close_file_sink, new_recording_file, open_file_sink
 from .scene import send_shapes, send_static
 from .viewer import ServedViewer
 
@@ -108,6 +108,8 @@ class Telemetry:
         self._live: Output | None = None
         self._live_mode: LiveMode = "off"
         self._served: ServedViewer | None = None
+        self._file_rec: RecordingStream | None = None
+        """Every recording's rerun stream, made at the first one (:meth:`_file_stream`)."""
         self._file: Output | None = None
         self._file_path: Path | None = None
         self._writer: FileWriter | None = None
@@ -294,13 +296,14 @@ class Telemetry:
                 snap.controller,
                 self.params.min_free_mb,
             )
-            rec, writer = new_stream(self.params.application_id), None
+            rec, writer = self._file_stream(), None
             try:
                 writer = open_file_sink(rec, target, self._blueprint_source.storage())
                 rec.send_recording_name(target.stem)
                 self._send_static(rec)
             except Exception as error:
-                close_stream(rec)
+                if not disconnect(rec):
+                    self._file_rec = None
                 if writer is not None:
                     writer.close()
                 raise TelemetryError(
@@ -316,6 +319,20 @@ class Telemetry:
             )
             return target
 
+    def _file_stream(self) -> RecordingStream:
+        """The recordings' one stream; a new file is a new sink of it.
+
+        rerun 0.41 keeps native memory for every stream it made, ≈ 0.9 kB per chunk the
+        stream carried, after the stream is gone: a stream per 10-minute file grew the
+        process by ≈ 1.6 MB per file, one stream with a new file sink per file stays flat.
+        So all files of one telemetry are one rerun recording (one recording id, each file
+        with its own name): the files of a rotation line up on one timeline when opened
+        together. A stream whose sink could not be shut down is replaced.
+        """
+        if self._file_rec is None:
+            self._file_rec = new_stream(self.params.application_id)
+        return self._file_rec
+
     def stop_recording(self) -> Path | None:
         """Send what is pending, close the file (flushed, with its footer); returns its path."""
         with self._lock:
@@ -330,7 +347,10 @@ class Telemetry:
         out, path, writer = self._file, self._file_path, self._writer
         self._file, self._file_path, self._writer = None, None, None
         if out is not None and writer is not None:
-            for problem in close_file_sink(out.rec, writer):
+            problems = close_file_sink(out.rec, writer)
+            if SINK_STUCK in problems:
+                self._file_rec = None
+            for problem in problems:
                 self._error(f"recording {path}: {problem}")
         return path
 
@@ -591,6 +611,8 @@ class Telemetry:
                 self._flush_output(self._file)
                 path = self._close_file()
             self._stop_live()
+            if self._file_rec is not None:
+                disconnect(self._file_rec)
             return path
 
     def __enter__(self) -> Telemetry:

@@ -60,11 +60,14 @@ class MocapSensor:
 
     def __init__(self, params: MocapParams | None = None) -> None:
         self.params = params or MocapParams()
-        self._rng = np.random.default_rng(self.params.seed)
         self.reset(np.zeros(3))
 
     def reset(self, p_world_hand: np.ndarray, t_s: float = 0.0) -> None:
-        """Start measuring from rest at ``p_world_hand`` [m], Shape (3,), at time ``t_s`` [s]."""
+        """Start measuring from rest at ``p_world_hand`` [m], Shape (3,), at time ``t_s`` [s].
+
+        The noise generator restarts from its seed: a reset session measures like a new one.
+        """
+        self._rng = np.random.default_rng(self.params.seed)
         p = np.asarray(p_world_hand, dtype=float).copy()
         self._history: collections.deque[tuple[float, np.ndarray]] = collections.deque()
         self._next_sample_t = t_s

@@ -35,10 +35,12 @@ from ...controllers.safety import SafetyMonitor
 from ...controllers.whole_body import WholeBodyController
 from ...controllers.wrench import WrenchPipeline
 from ...scenes.mocap import MocapSensor
+from ...scenes.objects import object_preset
 from ...scenes.robot import ArmServo, load_robot_model
 from ...scenes.world import World
 from . import commands as cmd
 from .dispatch import apply_command
+from .journal import CommandJournal
 from .notices import CHANGE_NOTICE_WINDOW_S, ChangeNotices
 from .params import SessionParams
 from .snapshot import Snapshot
@@ -107,6 +109,7 @@ class Session:
         self.params = SessionParams() if params is None else params
         p = self.params
         self.world = World(p.object, human=p.human)
+        self._start_deformability = self.world.deformability
         timestep = self.world.model.opt.timestep
         n_sub = p.control_dt_s / timestep
         if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
@@ -120,6 +123,8 @@ class Session:
         self._q_def = self.world.robot_qpos_home
         self._build_control()
         self.log = StepLog()
+        self.journal = CommandJournal()
+        """Every applied command with its step, and the current run's origin (replay)."""
         self._queue: queue.SimpleQueue[cmd.Command] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._notices: collections.deque[str] = collections.deque(maxlen=20)
@@ -140,6 +145,8 @@ class Session:
         self._clamp_notice_t = -math.inf
         self._goal: np.ndarray | None = None
         """Where the hand target is heading (None: there already), see ``max_speed_m_s``."""
+        self._followed: np.ndarray | None = None
+        """The next step's hand target as given by :meth:`follow_target` (None: own goal)."""
         self._bind_world()
         self.reset(count=False)
 
@@ -232,8 +239,38 @@ class Session:
             if not self._watch.settled_ok():
                 raise RuntimeError("the world diverges even when rebuilt from the start settings")
         self._watch.rebase()
+        self.journal.rebase(self.step_count, self.settings_commands())
         if count:
             self.resets += 1
+
+    def settings_commands(self) -> list[cmd.Command]:
+        """Commands that bring a fresh session built with :attr:`params` to the current
+        settings (object, deformability, controller, tuning), in order: one per setting that
+        differs from the start."""
+        p, w, c = self.params, self.world, self.controller
+        out: list[cmd.Command] = []
+        if w.object_params != object_preset(p.object):
+            out.append(cmd.SetObject(w.object_params))
+        if w.deformability is not None and (out or w.deformability != self._start_deformability):
+            out.append(cmd.SetDeformability(float(w.deformability)))
+        if c.name != p.controller:
+            out.append(cmd.SetController(c.name))
+        adm, ref = c.params.admittance, c.params.reference
+        if adm != p.controllers.admittance:
+            # (A command sets every axis alike, so a changed admittance is alike on all.)
+            m, d = np.ravel(adm.mass_kg), np.ravel(adm.damping_ns_m)
+            out.append(cmd.SetAdmittance(float(m[0]), float(d[0])))
+        if ref != p.controllers.reference:
+            out.append(cmd.SetReference(ref.window_s, ref.eps_m))
+        if self.wbc.params.task_gain != p.whole_body.task_gain:
+            gain = np.asarray(self.wbc.params.task_gain, dtype=float) * np.ones(6)
+            out.append(cmd.SetTrackingGain(float(gain[0]), float(gain[3])))
+        human = w.human_params
+        if human != p.human:
+            out.append(cmd.SetHumanArm(human.stiffness_n_m, human.damping_ns_m))
+        if self.mocap.params != p.mocap:
+            out.append(cmd.SetMocap(self.mocap.params.rate_hz))
+        return out
 
     def _reset_once(self) -> None:
         w = self.world
@@ -326,6 +363,7 @@ class Session:
                 c = q.get_nowait()
             except queue.Empty:
                 return
+            self.journal.add(self.step_count, c)
             try:
                 apply_command(self, c)
             except (ValueError, TypeError) as error:
@@ -366,6 +404,15 @@ class Session:
             self._goal = None
         else:
             self.world.set_human_target(current + offset * (step / dist))
+
+    def follow_target(self, p_world_target: np.ndarray) -> None:
+        """Use ``p_world_target`` [m], Shape (3,), as the hand target of the next step, as is:
+        no workspace clamp, no rate limit (the stepping thread only).
+
+        A twin world (:mod:`.twin`) follows its leader's target after the leader's own clamp
+        and rate limit, so both hands are driven by the same set-point.
+        """
+        self._followed = p_world_target
 
     def _begin_retare(self) -> None:
         """Hold the robot for ``retare_settle_s`` + ``tare_average_s`` while taring
@@ -408,7 +455,12 @@ class Session:
                 self._changes.flush(self._tick)
             if self._paused:
                 return
-            self._track_goal()
+            followed, self._followed = self._followed, None
+            if followed is None:
+                self._track_goal()
+            else:
+                self.world.set_human_target(followed)
+                self._goal = None
             self._control()
             self.world.step(self._n_substeps)
             self.step_count += 1

@@ -246,7 +246,7 @@ class CommandJournal:
     called from any thread.
     """
 
-    def __init__(self, capacity: int = 1 << 15, max_run_entries: int = 1_000_000) -> None:
+    def __init__(self, capacity: int = 1 << 12, max_run_entries: int = 1_000_000) -> None:
         self.count = 0
         """Entries added so far (the sequence number of the next one)."""
         self._capacity = capacity

@@ -8,6 +8,11 @@ velocity (``SeriesLines.visible_series`` overrides). The 3D entities are in the 
 
 Timelines: ``sim_time`` (duration: simulated time since the session started,
 ``step * control_dt_s``, monotonic across resets) and ``step`` (sequence: control step).
+
+Twin mode (:mod:`.twin`): a second world's tree is the same under :data:`TWIN_ROOT`
+(``/twin/aci/alpha``, ``/twin/mj/robot``, ...) on the session's steps; the alpha and ``F_H``
+plots overlay both worlds, a tab shows the twin's 3D scene. Without a twin they show the
+session alone. The command journal (replay) is under ``/session`` (:mod:`.journal_file`).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ __all__ = [
     "STEP_TIMELINE",
     "TIME_TIMELINE",
     "TRACK",
+    "TWIN_ROOT",
     "VELOCITIES",
     "VELOCITY_ARROWS",
     "VELOCITY_RGB",
@@ -94,6 +100,11 @@ TRACK = "/track"
 square on the floor)."""
 
 
+TWIN_ROOT = "/twin"
+"""Root of the twin world's tree (twin mode): the session's paths below it, e.g.
+``/twin/aci/alpha``, ``/twin/mj/robot``; the session's own root is ``/``."""
+
+
 VELOCITY_RGB = {"v_h": (30, 160, 60), "v_adm": (160, 90, 230), "v_d": (235, 190, 40)}
 """Colours of the velocities, in the per-axis plots and the 3D arrows alike."""
 
@@ -126,6 +137,11 @@ def _axis_plot(axis: str, time_ranges: list[rrb.VisibleTimeRange]) -> rrb.TimeSe
     )
 
 
+def _norm_only() -> Any:
+    """Of a force entity's series (x, y, z, norm), show only the norm."""
+    return SeriesLines(visible_series=[False, False, False, True]).visualizer()
+
+
 def _window(seconds: float) -> list[rrb.VisibleTimeRange]:
     """A sliding window of ``seconds`` ending at the time cursor (both timelines)."""
     steps = round(seconds / 0.002)
@@ -148,7 +164,9 @@ def default_blueprint(window_s: float = 20.0) -> rrb.Blueprint:
 
     Left: the 3D scene above the event log. Right: alpha, ``F_H``, one plot per axis with
     ``v_h``, ``v_adm`` and ``v_d`` overlaid, and tabs with the tracking (``x_d`` vs the
-    end-effector), the base, the joint velocities and the loop status.
+    end-effector), the base, the joint velocities, the loop status, the arm force and the
+    twin's 3D scene. The alpha plot holds both worlds' alpha, the ``F_H`` plot the twin's
+    ``|F_H|`` too (twin mode; without a twin: the session's alone).
 
     Args:
         window_s: Width of the plots' sliding time window, ending at the cursor [s], > 0.
@@ -165,6 +183,11 @@ def default_blueprint(window_s: float = 20.0) -> rrb.Blueprint:
             name="QP / safety / RTF", origin="/", contents=[STATUS, RTF], time_ranges=win
         ),
         rrb.TimeSeriesView(name="human arm force [N]", origin=F_ARM, time_ranges=win),
+        rrb.Spatial3DView(
+            name="twin scene",
+            origin="/",
+            contents=[f"{TWIN_ROOT}{MJ}/**", f"{TWIN_ROOT}{ARROWS}/**", f"{TRACK}/**"],
+        ),
     )
     scene = rrb.Spatial3DView(
         name="scene",
@@ -174,11 +197,18 @@ def default_blueprint(window_s: float = 20.0) -> rrb.Blueprint:
     plots = rrb.Vertical(
         rrb.TimeSeriesView(
             name="alpha",
-            origin=ALPHA,
+            origin="/",
+            contents=[ALPHA, TWIN_ROOT + ALPHA],
             axis_y=rrb.ScalarAxis(range=(0.0, 1.0), zoom_lock=True),
             time_ranges=win,
         ),
-        rrb.TimeSeriesView(name="F_H [N]", origin=F_H, time_ranges=win),
+        rrb.TimeSeriesView(
+            name="F_H [N]",
+            origin="/",
+            contents=[F_H, TWIN_ROOT + F_H],
+            overrides={TWIN_ROOT + F_H: _norm_only()},  # the twin's |F_H| beside all of ours
+            time_ranges=win,
+        ),
         *velocity_plots,
         details,
         row_shares=[1, 1, 1, 1, 1, 1.4],

@@ -100,9 +100,11 @@ class Columns:
     holds one value or ``per_row`` values per row.
     """
 
-    def __init__(self, steps: np.ndarray, dt_ns: int) -> None:
+    def __init__(self, steps: np.ndarray, dt_ns: int, root: str = "") -> None:
         steps = np.asarray(steps, dtype=np.int64)
         self.n = len(steps)
+        self.root = root
+        """Prefix of every entity path (``/twin``: the twin world's tree, :mod:`.twin`)."""
         self.timelines = {
             bp.STEP_TIMELINE: pa.array(steps),
             bp.TIME_TIMELINE: pa.array((steps * dt_ns).astype("m8[ns]")),  # 3x faster
@@ -117,7 +119,7 @@ class Columns:
         if offsets is None:
             offsets = self._offsets[k] = pa.array(np.arange(0, self.n * k + 1, k, dtype=np.int32))
         array = pa.ListArray.from_arrays(offsets, inner, type=list_type)
-        self.entities.setdefault(entity, {})[descriptor] = array
+        self.entities.setdefault(self.root + entity, {})[descriptor] = array
 
     def scalars(self, entity: str, values: np.ndarray) -> None:
         """``values`` Shape (n,) (one series) or (n, k) (k series)."""
@@ -248,16 +250,19 @@ def extend(rows: np.ndarray) -> np.ndarray:
     return ext
 
 
-def scalar_columns(blocks: list[np.ndarray], layout: list[ScalarEntity], dt_ns: int) -> Columns:
+def scalar_columns(
+    blocks: list[np.ndarray], layout: list[ScalarEntity], dt_ns: int, root: str = ""
+) -> Columns:
     """Columns of ``layout``'s entities over the extended rows ``blocks`` (in order).
 
     Args:
         blocks: Extended step-log rows (:func:`extend`), Shape (n_i, N_EXT) each.
         layout: The entities to fill (a subset of :func:`scalar_layout`).
         dt_ns: Control period [ns] (the ``sim_time`` timeline is ``step * dt_ns``).
+        root: Prefix of the entity paths (``""``: the session's, ``/twin``: the twin's).
     """
     ext = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
-    cols = Columns(ext[:, _C["step"]].astype(np.int64), dt_ns)
+    cols = Columns(ext[:, _C["step"]].astype(np.int64), dt_ns, root)
     for e in layout:
         cols.scalars(e.entity, ext[:, e.cols[0]] if len(e.cols) == 1 else ext[:, e.cols])
     return cols

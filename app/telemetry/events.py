@@ -11,9 +11,13 @@ import rerun.archetypes as rra
 from rerun._send_columns import TimeColumn
 from rerun.recording_stream import RecordingStream
 
+from ..core.snapshot import Snapshot
 from . import blueprint as bp
 
-__all__ = ["notice_level", "send_events"]
+__all__ = ["new_notices", "notice_level", "send_events"]
+
+Event = tuple[int, str, str]
+"""An event-log line: (step, text, level)."""
 
 
 def notice_level(text: str) -> str:
@@ -27,7 +31,31 @@ def notice_level(text: str) -> str:
     return "INFO"
 
 
-def send_events(rec: RecordingStream, events: list[tuple[int, str, str]], dt_ns: int) -> None:
+def new_notices(
+    snap: Snapshot, seen: int, step: int | None = None, prefix: str = ""
+) -> tuple[list[Event], int]:
+    """The notices of ``snap`` after the first ``seen`` as events, and the new ``seen``.
+
+    Args:
+        snap: A session's snapshot (its last notices and their count).
+        seen: ``notice_count`` of the last scan.
+        step: The events' step (default ``snap.step``).
+        prefix: Put before each text (``twin: ``).
+    """
+    new = snap.notice_count - seen
+    if new <= 0:
+        return [], seen
+    at = snap.step if step is None else step
+    kept = len(snap.notices)
+    out: list[Event] = []
+    if new > kept:
+        out.append((at, f"{prefix}({new - kept} earlier messages missed)", "WARN"))
+    for text in snap.notices[-min(new, kept) :] if kept else ():
+        out.append((at, prefix + text, notice_level(text)))
+    return out, snap.notice_count
+
+
+def send_events(rec: RecordingStream, events: list[Event], dt_ns: int) -> None:
     """Send ``(step, text, level)`` lines to ``/events`` on both timelines (``dt_ns``: the
     control period [ns])."""
     steps = np.array([e[0] for e in events], dtype=np.int64)

@@ -127,6 +127,15 @@ class Output:
     """The 3D frames to send (forward kinematics runs at send time)."""
     events: list[tuple[int, str, str]] = dataclasses.field(default_factory=list)
     """Event-log lines to send: (step, text, level)."""
+    twin_rows: list[np.ndarray] = dataclasses.field(default_factory=list)
+    """The twin world's rows (steps on the session's numbering), as ``rows``
+    (:mod:`.twin`)."""
+    twin_slow_rows: list[np.ndarray] = dataclasses.field(default_factory=list)
+    twin_frames: list[Frame] = dataclasses.field(default_factory=list)
+
+    def clear_twin(self) -> None:
+        """Drop what waits of the twin world (it was detached)."""
+        self.twin_rows, self.twin_slow_rows, self.twin_frames = [], [], []
 
 
 def due(now_s: float, due_s: float, period_s: float) -> bool:

@@ -11,7 +11,7 @@ from . import blueprint as bp
 from .columns import ScalarEntity
 from .kinematics import Kinematics
 
-__all__ = ["FORCE_RGB", "send_shapes", "send_static"]
+__all__ = ["FORCE_RGB", "send_shapes", "send_static", "send_world_static"]
 
 FORCE_RGB = (220, 30, 30)
 """Colour of the ``F_H`` arrow."""
@@ -21,10 +21,11 @@ _CENTRELINE_Z_M = 0.005
 """Height of the track's square drawn on the floor [m]."""
 
 
-def send_shapes(rec: RecordingStream, kin: Kinematics) -> None:
-    """The sizes and colours of the robot's and the human's geoms (per-frame poses aside)."""
+def send_shapes(rec: RecordingStream, kin: Kinematics, root: str = "") -> None:
+    """The sizes and colours of the robot's and the human's geoms (per-frame poses aside),
+    under ``root`` (``""``: the session's tree, ``/twin``: the twin world's)."""
     for group in kin.groups:
-        rec.log(group.entity, group.static, static=True)
+        rec.log(root + group.entity, group.static, static=True)
 
 
 def send_static(
@@ -42,16 +43,34 @@ def send_static(
         track: The paper's path [m], Shape (n, 3); None or fewer than 2 points: no track.
     """
     rec.log("/", rra.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    send_world_static(rec, layout, kin)
+    if track is not None and len(track) >= 2:
+        _send_track(rec, np.asarray(track, dtype=float))
+
+
+def send_world_static(
+    rec: RecordingStream,
+    layout: list[ScalarEntity],
+    kin: Kinematics | None,
+    root: str = "",
+    rtf_name: str = "RTF",
+) -> None:
+    """The static content of one world's tree under ``root``: series names and colours, geom
+    shapes (``kin``; None: later), the object's, arrows' and ``x_d``'s style."""
     for e in layout:
         colors = None if e.colours is None else np.array(e.colours, dtype=np.uint32)
-        rec.log(e.entity, rra.SeriesLines(names=e.names, colors=colors), static=True)
-    rec.log(bp.RTF, rra.SeriesLines(names=["RTF"]), static=True)
+        rec.log(root + e.entity, rra.SeriesLines(names=e.names, colors=colors), static=True)
+    rec.log(root + bp.RTF, rra.SeriesLines(names=[rtf_name]), static=True)
     if kin is not None:
-        send_shapes(rec, kin)
-    rec.log(bp.OBJECT, rra.Capsules3D.from_fields(fill_mode="solid"), static=True)
-    rec.log(bp.F_H_ARROW, rra.Arrows3D.from_fields(colors=[FORCE_RGB], radii=[0.012]), static=True)
+        send_shapes(rec, kin, root)
+    rec.log(root + bp.OBJECT, rra.Capsules3D.from_fields(fill_mode="solid"), static=True)
     rec.log(
-        bp.VELOCITY_ARROWS,
+        root + bp.F_H_ARROW,
+        rra.Arrows3D.from_fields(colors=[FORCE_RGB], radii=[0.012]),
+        static=True,
+    )
+    rec.log(
+        root + bp.VELOCITY_ARROWS,
         rra.Arrows3D.from_fields(
             colors=[bp.VELOCITY_RGB[v] for v in bp.VELOCITIES], radii=[0.007],
             labels=list(bp.VELOCITIES), show_labels=False,
@@ -59,12 +78,10 @@ def send_static(
         static=True,
     )  # fmt: skip
     rec.log(
-        bp.X_D_POINT,
+        root + bp.X_D_POINT,
         rra.Points3D.from_fields(colors=[(250, 250, 250)], radii=[0.015]),
         static=True,
     )
-    if track is not None and len(track) >= 2:
-        _send_track(rec, np.asarray(track, dtype=float))
 
 
 def _send_track(rec: RecordingStream, pts: np.ndarray) -> None:

@@ -10,19 +10,20 @@ velocities) every ``live_period_s`` and the 3D with the other plots every ``live
 a recording is written every ``file_period_s``. Rows and frames are taken once and shared by
 the outputs (:mod:`.columns`, :mod:`.kinematics`, :mod:`.outputs`).
 
-Outputs, switchable at runtime: live (:meth:`Telemetry.set_live`: ``spawn`` a native viewer,
-``serve`` rerun's web viewer on loopback (:mod:`.viewer`), ``connect`` to a running one) and a
-recording (:meth:`Telemetry.start_recording`, :mod:`.recordings`; a switch of object or
-controller keeps the file and is an event). Failures never reach the control loop: a
-recording that cannot start raises :class:`~.params.TelemetryError`; one that fails later (its
-disk full or gone: reported by its writer process at once, :mod:`.filewriter`) is stopped,
-what was written kept, the reason in :attr:`Telemetry.errors`, the log, ``on_error`` and the
-event log. Entity paths and the layout: :mod:`.blueprint`.
+Outputs, switchable at runtime: live (:meth:`Telemetry.set_live`, :mod:`.live`: ``spawn`` a
+native viewer, ``serve`` rerun's web viewer on loopback (:mod:`.viewer`), ``connect`` to a
+running one) and a recording (:meth:`Telemetry.start_recording`, :mod:`.recordings`; a switch
+of object or controller keeps the file and is an event; every file carries the session's
+command journal for replay, :mod:`.journal_file`). In twin mode a second world goes to every
+output under ``/twin`` (:meth:`Telemetry.set_twin`, :mod:`.twin`). Failures never reach the
+control loop: a recording that cannot start raises :class:`~.params.TelemetryError`; one that
+fails later (its disk full or gone: reported by its writer process at once,
+:mod:`.filewriter`) is stopped, what was written kept, the reason in :attr:`Telemetry.errors`,
+the log, ``on_error`` and the event log. Entity paths and the layout: :mod:`.blueprint`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
 import threading
@@ -32,7 +33,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rerun_bindings as bindings
 from rerun.recording_stream import RecordingStream
 
 from ..core.snapshot import SessionLike, Snapshot
@@ -40,13 +40,16 @@ from ..core.steplog import COLUMN
 from ..paper.path import TRACK_START_M, PathParams, path_waypoints
 from . import blueprint as bp
 from .columns import Columns, extend, scalar_columns, scalar_layout
-from .events import notice_level, send_events
+from .events import new_notices, send_events
 from .filewriter import FileWriter
+from .journal_file import JournalRecorder
 from .kinematics import Frame, Kinematics, frame_values
-from .outputs import BlueprintSource, Output, close_stream, disconnect, due, new_stream
-from .params import LIVE_MODES, LiveMode, TelemetryError, TelemetryParams, TelemetryStats, check_url
+from .live import LiveOutputs
+from .outputs import BlueprintSource, Output, disconnect, due, new_stream
+from .params import LiveMode, TelemetryError, TelemetryParams, TelemetryStats
 from .recordings import SINK_STUCK, check_space, close_file_sink, new_recording_file, open_file_sink
 from .scene import send_shapes, send_static
+from .twin import TwinFeed
 from .viewer import ServedViewer
 
 __all__ = ["Telemetry"]
@@ -57,7 +60,7 @@ _SPACE_CHECK_S = 2.0
 """Time between two free-space checks of a recording's disk [s, wall]."""
 
 
-class Telemetry:
+class Telemetry(LiveOutputs):
     """Streams and records a session to rerun (see the module docstring).
 
     Args:
@@ -103,6 +106,9 @@ class Telemetry:
         self._blueprint_source = BlueprintSource(p.application_id, self._blueprint)
         self._lock = threading.RLock()
         self._seq = session.log.count
+        self._twin: TwinFeed | None = None
+        self._journal: JournalRecorder | None = None
+        """The current recording's command journal (:mod:`.journal_file`), or None."""
         self._kin: Kinematics | None = None
         self._kin_version = -1
         self._live: Output | None = None
@@ -129,26 +135,6 @@ class Telemetry:
             self.set_live(p.live, p.connect_url)
 
     # ------------------------------------------------------------------ properties
-    @property
-    def live_mode(self) -> LiveMode:
-        """Current live output (``off``, ``spawn``, ``serve``, ``connect``)."""
-        return self._live_mode
-
-    @property
-    def viewer_url(self) -> str | None:
-        """Link to the served web viewer (``serve`` mode, loopback), else None."""
-        return self._served.viewer_url if self._served is not None else None
-
-    @property
-    def grpc_url(self) -> str | None:
-        """gRPC URL of the served proxy (``rerun --connect URL`` opens a native viewer on it)."""
-        return self._served.grpc_url if self._served is not None else None
-
-    @property
-    def served_pid(self) -> int | None:
-        """Process id of the served viewer (``serve`` mode), else None."""
-        return self._served.pid if self._served is not None else None
-
     @property
     def recording(self) -> bool:
         """Whether a recording is being written."""
@@ -197,76 +183,52 @@ class Telemetry:
 
     def _send_static(self, rec: RecordingStream) -> None:
         send_static(rec, self._layout, self._kinematics(self._snap), self._track)
+        if self._twin is not None:
+            self._twin.send_static(rec)
 
-    # ------------------------------------------------------------------ live
-    def set_live(self, mode: str, url: str | None = None) -> str | None:
-        """Switch the live output; returns :attr:`viewer_url` (``serve``) or None.
+    # ------------------------------------------------------------------ twin world
+    def set_twin(self, twin: SessionLike | None, label: str = "twin") -> None:
+        """Stream and record a second world beside the session, or stop (None); any thread.
+
+        From now on every output (live and file) also gets ``twin``'s scalars (its own step
+        log, drained and decimated like the session's) and 3D frames (its own forward
+        kinematics: it may carry another object) under the entity root ``/twin/``; the
+        session keeps the root ``/`` (every path as without a twin). The twin's rows and
+        frames are put on the session's step numbers (:class:`~.twin.StepAlignment`), so
+        both share the timelines; the default blueprint overlays their alpha and ``|F_H|``.
+        Its static content goes to every output now and to each one started while it is
+        attached. Attaching and detaching are events (``twin world attached: admittance``);
+        a new twin replaces the old one; None sends what waits of the old twin first.
 
         Args:
-            mode: ``off``, ``spawn``, ``serve`` or ``connect``.
-            url: For ``connect``: ``rerun+http://HOST:PORT/proxy`` (None: 127.0.0.1:9876).
+            twin: The twin session, stepped with the session (e.g. by
+                :class:`~cocarry.app.core.twin.TwinPair`); None detaches.
+            label: How series names and events name it (``TwinSpec.label``).
 
         Raises:
-            TelemetryError: The output could not be started (live is then ``off``).
-            ValueError: Unknown mode or malformed URL.
+            ValueError: The twin's control period is not the session's.
         """
-        if mode not in LIVE_MODES:
-            raise ValueError(f"unknown live mode {mode!r}; valid: {', '.join(LIVE_MODES)}")
-        if url is not None:
-            check_url(url)
-        with self._lock:
-            self._stop_live()
-            if mode == "off":
-                return None
-            rec = new_stream(self.params.application_id)
-            try:
-                self._connect_live(rec, mode, url)
-                self._send_static(rec)
-            except Exception as error:
-                close_stream(rec)
-                self._stop_live()
-                if isinstance(error, TelemetryError):
-                    raise
-                raise TelemetryError(f"cannot start live rerun output {mode!r}: {error}") from error
-            self._live = self._live_output(rec)
-            self._live_mode = mode  # type: ignore[assignment]
-            where = f" ({self.viewer_url})" if self._served is not None else ""
-            self._event_locked(f"live output: {mode}{where}")
-            return self.viewer_url
-
-    def _connect_live(self, rec: RecordingStream, mode: str, url: str | None) -> None:
-        """Point ``rec`` at a native viewer (``spawn``), a served one or ``url`` (``connect``)."""
-        if mode == "spawn":
-            rec.spawn(port=self.params.spawn_port, default_blueprint=self._blueprint)
-        elif mode == "serve":
-            self._served = ServedViewer(self.params.serve_memory_limit)
-            bindings.connect_grpc(
-                self._served.grpc_url, self._blueprint_source.storage(), rec.to_native()
+        if twin is not None and float(twin.control_dt_s) != self._dt:
+            raise ValueError(
+                f"the twin's control period ({twin.control_dt_s} s) must be the session's "
+                f"({self._dt} s)"
             )
-        else:
-            bindings.connect_grpc(url, self._blueprint_source.storage(), rec.to_native())
-
-    def _live_output(self, rec: RecordingStream) -> Output:
-        """The live output's queues and cadences around an open stream (static data sent)."""
-        p = self.params
-        return Output(
-            "live",
-            rec,
-            p.live_period_s,
-            max(p.live_period_s, p.live_3d_period_s),
-            fast=[e for e in self._layout if e.fast],
-            slow=[e for e in self._layout if not e.fast],
-        )
-
-    def _stop_live(self) -> None:
-        out, self._live, self._live_mode = self._live, None, "off"
-        if out is not None:
-            with contextlib.suppress(Exception):
-                self._flush_output(out)
-            close_stream(out.rec)
-        if self._served is not None:
-            self._served.close()
-            self._served = None
+        with self._lock:
+            old, outputs = self._twin, self._outputs()
+            if old is not None:
+                self._collect()
+                for out in outputs:
+                    self._flush_output(out)
+                    out.clear_twin()
+                self._twin = None
+                self._event_locked(f"twin world detached: {old.label}")
+            if twin is None:
+                return
+            feed = TwinFeed(twin, label, self._layout, self._scalar_every, self._dt_ns, self.stats)
+            self._twin = feed
+            for out in outputs:
+                self._guarded(out, feed.send_static)
+            self._event_locked(f"twin world attached: {label}")
 
     # ------------------------------------------------------------------ recording
     def start_recording(
@@ -301,6 +263,9 @@ class Telemetry:
                 writer = open_file_sink(rec, target, self._blueprint_source.storage())
                 rec.send_recording_name(target.stem)
                 self._send_static(rec)
+                journal = JournalRecorder.start(self.session)
+                if journal is not None:
+                    journal.send_header(rec)
             except Exception as error:
                 if not disconnect(rec):
                     self._file_rec = None
@@ -311,7 +276,7 @@ class Telemetry:
                 ) from error
             period = self.params.file_period_s
             self._file = Output("file", rec, period, period, fast=self._layout, slow=[])
-            self._file_path, self._writer = target, writer
+            self._file_path, self._writer, self._journal = target, writer, journal
             self._next_space_check = time.monotonic() + _SPACE_CHECK_S
             self._event_locked(
                 f"recording started: {target.name} (object {snap.object_name}, "
@@ -345,7 +310,7 @@ class Telemetry:
 
     def _close_file(self) -> Path | None:
         out, path, writer = self._file, self._file_path, self._writer
-        self._file, self._file_path, self._writer = None, None, None
+        self._file, self._file_path, self._writer, self._journal = None, None, None, None
         if out is not None and writer is not None:
             problems = close_file_sink(out.rec, writer)
             if SINK_STUCK in problems:
@@ -406,14 +371,9 @@ class Telemetry:
     def _scan_snapshot(self, snap: Snapshot) -> None:
         """The session's new notices (coalesced parameter changes included) and pause/resume
         as events."""
-        new = snap.notice_count - self._seen_notices
-        if new > 0:
-            kept = len(snap.notices)
-            if new > kept:
-                self._event_locked(f"({new - kept} earlier messages missed)", "WARN", snap.step)
-            for text in snap.notices[-min(new, kept) :] if kept else ():
-                self._event_locked(text, notice_level(text), snap.step)
-            self._seen_notices = snap.notice_count
+        events, self._seen_notices = new_notices(snap, self._seen_notices)
+        for step, text, level in events:
+            self._event_locked(text, level, step)
         paused = bool(snap.paused)
         if paused != self._last_paused:
             self._event_locked("paused" if paused else "resumed", "INFO", snap.step)
@@ -424,10 +384,15 @@ class Telemetry:
         """Take one 3D frame and the new events from a snapshot (default ``session.latest()``)."""
         t0 = time.thread_time()
         with self._lock:
+            twin = self._twin  # read before the session: see TwinFeed's StepAlignment
+            twin_snap = twin.session.latest() if twin is not None else None
             snap = self.session.latest() if snap is None else snap
             self._snap = snap
             self._scan_snapshot(snap)
             outputs = self._outputs()
+            if twin is not None and twin_snap is not None:
+                for step, text, level in twin.capture(twin_snap, snap.step, outputs, self._guarded):
+                    self._event_locked(text, level, step)
             if (
                 snap.step != self._last_frame_step
                 and outputs
@@ -444,6 +409,8 @@ class Telemetry:
         """Move the step log's new rows (decimated) to every output's queue."""
         rows, self._seq = self.session.log.since(self._seq)
         outputs = self._outputs()
+        if self._twin is not None:
+            self._twin.collect(outputs)
         if not len(rows) or not outputs:
             return
         steps = rows[:, COLUMN["step"]].astype(np.int64)
@@ -504,7 +471,9 @@ class Telemetry:
             blocks, out.rows = out.rows, []
             batches.append(scalar_columns(blocks, out.fast, self._dt_ns))
         slow_due = now_s is None or due(now_s, out.frames_due_s, out.frames_period_s)
-        if slow_due and (out.frames or out.slow_rows):
+        waiting = out.frames or out.slow_rows or out.twin_frames or out.twin_slow_rows
+        slow_due = slow_due and bool(waiting)
+        if slow_due:
             if now_s is not None:
                 out.frames_due_s = now_s + out.frames_period_s
             if out.slow_rows:
@@ -513,8 +482,15 @@ class Telemetry:
             frames, out.frames = out.frames, []
             if frames and self._kin is not None:
                 batches.append(self._frame_columns(frames, self._kin))
+        if self._twin is not None:
+            batches += self._twin.batches(out, slow_due)
         for cols in batches:
             self.stats.chunks += self._guarded(out, cols.send) or 0
+        journal = self._journal
+        if out is self._file and journal is not None:
+            lost = self._guarded(out, lambda rec: journal.send(rec, self._dt_ns))
+            if lost:
+                self._event_locked(lost, "ERROR")
         if out.events:
             events, out.events = out.events, []
             self._guarded(out, lambda rec: send_events(rec, events, self._dt_ns))
@@ -534,13 +510,7 @@ class Telemetry:
             if out is self._file:
                 self._fail_file(f"write failed: {error}")
             elif out is self._live:
-                mode = self._live_mode
-                self._live, self._live_mode = None, "off"
-                close_stream(out.rec, 0.0)
-                if self._served is not None:
-                    self._served.close()
-                    self._served = None
-                self._error(f"live output {mode} failed and was turned off: {error}")
+                self._fail_live(out, error)
             return None
 
     # ------------------------------------------------------------------ drivers

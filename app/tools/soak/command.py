@@ -55,11 +55,8 @@ class Soak:
     recordings_dir: str = ""
     """Where the recordings go; '' = a temporary directory, removed after the check."""
     rotate_minutes: float = 10.0
-    """Start a new recording file this often [min], > 0. Measured with rerun 0.41: an open
-    file holds memory that grows with what was written to it (≈ 3.4 MB per simulated
-    minute, all released when it is closed), while every recording started with a default
-    blueprint keeps ≈ 2.3 MB for good (0.5 MB without one); rotating every 2 min made a
-    30-min soak grow 13 %."""
+    """Start a new recording file this often [min], > 0: an open file's sink holds the
+    index of what it wrote until it closes, so a file's memory is bounded by its length."""
     event_every_s: float = 3.0
     """Mean time between two events (switches, parameters, resets, ...) [s], > 0."""
     bad_fraction: float = 0.03

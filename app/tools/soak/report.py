@@ -31,8 +31,8 @@ def growth_per_rotation_mb(rss_mb: Sequence[float]) -> float:
     """How much the RSS grows per recording rotation [MB]: the Theil-Sen slope (the median of
     the slopes between every two samples) of ``rss_mb`` against the rotation number.
 
-    A leak of a fixed size per file (rerun 0.41's default blueprint kept ≈ 2.3 MB per
-    recording) is a steady slope; a single jump (a first use after the warm-up) or one noisy
+    A leak of a fixed size per file (e.g. a rerun stream per file, which rerun 0.41 never
+    frees) is a steady slope; a single jump (a first use after the warm-up) or one noisy
     sample moves the median little. NaN with fewer than :data:`MIN_ROTATION_SAMPLES` samples.
 
     Args:

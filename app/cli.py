@@ -1,5 +1,5 @@
 """The ``cocarry`` command line (tyro): ``demo``, ``trial``, ``study``, ``study-report``,
-``bench``, ``soak``.
+``bench``, ``soak``, ``replay``.
 
 Every flag comes from a frozen dataclass: the subcommand's own fields plus the nested
 :class:`~cocarry.app.core.params.SessionParams` (``--object``, ``--controller`` and
@@ -27,6 +27,7 @@ from .core.inputs import (
 )
 from .core.params import SessionParams
 from .core.runner import check_speed
+from .core.twin import TwinSpec
 from .study.protocol import StudyModeParams
 
 __all__ = ["Demo", "main"]
@@ -65,6 +66,11 @@ class Demo:
     shown only as A/B, so the general rerun telemetry is off in study mode."""
     study_params: StudyModeParams = dataclasses.field(default_factory=StudyModeParams)
     """Study protocol: repetitions, order, object, questionnaire options."""
+    twin: str | None = None
+    """Twin mode: a second world driven by the same hand target, drawn as a ghost, that
+    differs in one thing: ``--twin other`` (the other controller), a controller (aci,
+    admittance), an object (rigid, partial, rope) or a deformability in [0, 1] (``--twin
+    0.5``). Default: one world (the panel's *Twin world* folder can add one)."""
     session: SessionParams = dataclasses.field(default_factory=SessionParams)
     """Object, controller and every control-law parameter."""
 
@@ -83,6 +89,26 @@ class Demo:
         check_output_dir(self.recordings_dir, "--recordings-dir")
         if self.study is not None:
             check_output_dir(self.study, "--study")
+        if self.twin is not None and self.study is not None:
+            raise ValueError("--twin cannot be combined with --study (a study shows one world)")
+        self.twin_spec()  # a bad value: the message lists the choices
+
+    def twin_spec(self) -> TwinSpec | None:
+        """``--twin``'s :class:`~cocarry.app.core.twin.TwinSpec` (``other``: the other
+        controller), None without ``--twin``.
+
+        Raises:
+            ValueError: A value that is none of the choices (the message lists them).
+        """
+        if self.twin is None:
+            return None
+        text = None if self.twin.strip() == "other" else self.twin
+        try:
+            return TwinSpec.parse(text, self.session)
+        except ValueError as error:  # the choices, with this flag's own spelling of the default
+            raise ValueError(
+                str(error).replace("takes ", "takes other (the other controller), ", 1)
+            ) from None
 
     def run(self) -> int:
         """Run the demo until Ctrl-C (a non-loopback ``host`` gets start_demo's warning)."""
@@ -132,6 +158,7 @@ class Demo:
             telemetry=telemetry,
             record=self.record,
             token=self.token,
+            twin=self.twin_spec(),
         )
 
 
@@ -139,6 +166,7 @@ def _commands() -> dict[str, Any]:
     """The subcommands by name (imported here, so ``cocarry demo`` loads only what it needs
     before parsing)."""
     from .experiment.batch import Study
+    from .experiment.replay_command import Replay
     from .experiment.trial import Trial
     from .study.report import StudyReport
     from .tools.bench.command import Bench
@@ -151,6 +179,7 @@ def _commands() -> dict[str, Any]:
         "study-report": StudyReport,
         "bench": Bench,
         "soak": Soak,
+        "replay": Replay,
     }
 
 

@@ -31,6 +31,10 @@ BAD_INPUTS: list[tuple[str, str]] = [
     ("demo --study {dir}/other_columns", "has other columns than this version writes"),
     ("demo --rerun connect --rerun-url http://x", "rerun+http://HOST:PORT/proxy"),
     ("demo --object banana", "valid objects: rigid, partial, rope"),
+    ("demo --twin banana", "--twin takes other (the other controller), a controller (aci,"),
+    ("demo --twin 1.5", "or a deformability in [0, 1], got '1.5'"),
+    ("demo --twin nan", "or a deformability in [0, 1], got 'nan'"),
+    ("demo --twin rope --study {dir}/empty", "--twin cannot be combined with --study"),
     # trial
     ("trial --out /dev/null/x", "--out '/dev/null/x': '/dev/null' is not a folder"),
     ("trial --out /proc/forbidden", "--out '/proc/forbidden'"),
@@ -67,6 +71,10 @@ BAD_INPUTS: list[tuple[str, str]] = [
     ("soak --recordings-dir /dev/null", "--recordings-dir '/dev/null': '/dev/null' is not a"),
     ("soak --recordings-dir /proc/soak", "--recordings-dir '/proc/soak'"),
     ("soak --max-rotation-growth-mb 0", "max_rotation_growth_mb must be > 0"),
+    # replay (recordings replay refuses: tests/test_replay.py)
+    ("replay /nonexistent/run.rrd --out o", "FILE '/nonexistent/run.rrd' does not exist"),
+    ("replay {dir} --out o", "is not a file"),
+    ("replay {dir}/binary/trials.csv --out o", "FILE needs a rerun .rrd recording, got"),
 ]
 
 _BOX = str.maketrans({c: " " for c in "│╭╮╰╯─"})

@@ -30,9 +30,10 @@ def check_speed(speed: float, name: str = "speed") -> float:
 
 
 class Steppable(Protocol):
-    """What the runner needs from a session."""
+    """What the runner needs from a session (a :class:`~.session.Session` or a twin pair)."""
 
-    control_dt_s: float
+    @property
+    def control_dt_s(self) -> float: ...
 
     def step(self) -> None: ...
 

@@ -405,14 +405,17 @@ class Session:
         else:
             self.world.set_human_target(current + offset * (step / dist))
 
-    def follow_target(self, p_world_target: np.ndarray) -> None:
+    def follow_target(self, p_world_target: np.ndarray, step: int | None = None) -> None:
         """Use ``p_world_target`` [m], Shape (3,), as the hand target of the next step, as is:
-        no workspace clamp, no rate limit (the stepping thread only).
+        no workspace clamp, no rate limit (the stepping thread only); ``step``: number that
+        step ``step`` (its log row and snapshot), as the leader numbered its own.
 
         A twin world (:mod:`.twin`) follows its leader's target after the leader's own clamp
-        and rate limit, so both hands are driven by the same set-point.
+        and rate limit, so both hands are driven by the same set-point, on the same steps.
         """
         self._followed = p_world_target
+        if step is not None:
+            self.step_count = step - 1
 
     def _begin_retare(self) -> None:
         """Hold the robot for ``retare_settle_s`` + ``tare_average_s`` while taring

@@ -4,7 +4,8 @@
 when one is attached, a twin session that differs in one thing (:class:`TwinSpec`: the other
 controller by default, or another object or deformability). Each step the twin's hand target
 is the leader's *after* the leader's workspace clamp and rate limit
-(:meth:`Session.follow_target`), so the two human arms get the same set-point; everything else
+(:meth:`Session.follow_target`), so the two human arms get the same set-point, and its steps
+are numbered like the leader's (one step timeline for both); everything else
 (physics, arm impedance, wrench pipeline, MoCap model, controller, whole-body QP, safety,
 watchdog) is each world's own. A failed step of the twin is recovered in the twin and never
 stops the leader; a protective stop or a divergence stays in its world.
@@ -170,7 +171,7 @@ class TwinPair:
         twin = self.twin
         if twin is None or self.leader.paused:
             return
-        twin.follow_target(self.leader.world.human_target)
+        twin.follow_target(self.leader.world.human_target, self.leader.step_count)
         try:
             twin.step()
         except Exception as error:  # the twin's fault stays in the twin

@@ -7,8 +7,10 @@ Usage::
 starts the demo on a free loopback port, opens it in ``/usr/bin/chromium`` (headless,
 SwiftShader WebGL; never ``playwright install``), waits for the first WebGL render, lets the
 hand sweep the object sideways so that alpha and the force arrow show something,
-and saves the page as a PNG. The helpers here (browser launch, waiting for a non-blank
-canvas, hiding the toasts) are shared with ``tests/test_browser.py``.
+and saves the page as a PNG. ``--twin other`` (or any value of ``cocarry demo --twin``)
+shoots twin mode: the twin's ghost beside the leader, two series per chart. The helpers
+here (browser launch, waiting for a non-blank canvas, hiding the toasts) are shared with
+``tests/test_browser.py``.
 """
 
 from __future__ import annotations
@@ -137,13 +139,25 @@ def take_screenshot(
     height: int = 850,
     settle_s: float = 4.0,
     timeout_s: float = 60.0,
+    twin: str | None = None,
 ) -> Path:
-    """Start the demo headless, render it in chromium and save a PNG at ``out``."""
+    """Start the demo headless, render it in chromium and save a PNG at ``out``.
+
+    ``twin``: start in twin mode, a ``cocarry demo --twin`` value (``other``, a controller,
+    an object or a deformability); None: one world.
+    """
     from playwright.sync_api import sync_playwright
 
+    from ..core.params import SessionParams
+    from ..core.twin import TwinSpec
     from ..web.demo import start_demo
 
-    demo = start_demo(host="127.0.0.1", port=free_port())
+    params = SessionParams()
+    spec = None if twin is None else TwinSpec.parse(None if twin == "other" else twin, params)
+    demo = start_demo(host="127.0.0.1", port=free_port(), params=params, twin=spec)
+    if spec is not None:  # further back: the leader and the ghost beside it both in view
+        demo.server.initial_camera.position = (3.0, -4.4, 3.1)
+        demo.server.initial_camera.look_at = (1.5, 0.8, 0.4)
     try:
         with sync_playwright() as p:
             browser = launch_chromium(p)
@@ -180,11 +194,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--width", type=int, default=1400)
     parser.add_argument("--height", type=int, default=850)
     parser.add_argument("--settle-s", type=float, default=4.0, help="sim time before the shot")
+    parser.add_argument(
+        "--twin", default=None, help="twin mode, as cocarry demo --twin (other, aci, rope, 0.5)"
+    )
     args = parser.parse_args(argv)
     if chromium_path() is None:
         print(f"chromium not found at {CHROMIUM}: apt-get install chromium", file=sys.stderr)
         return 2
-    path = take_screenshot(args.out, args.width, args.height, args.settle_s)
+    try:
+        path = take_screenshot(args.out, args.width, args.height, args.settle_s, twin=args.twin)
+    except ValueError as error:  # a bad --twin: the message lists the choices
+        print(f"screenshot: {error}", file=sys.stderr)
+        return 2
     print(f"saved {path}")
     return 0
 

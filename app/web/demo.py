@@ -7,6 +7,9 @@ prints a warning (here only: the CLI and the study demo come through :func:`star
 the page and its websocket require an access token (:mod:`.access`, ``docs/exposing.md``): a
 random one per run unless one is given, carried by :attr:`RunningDemo.url`. A token given on
 loopback is required there too.
+
+The runner always steps a :class:`~cocarry.app.core.twin.TwinPair` around the session (no twin
+attached: one world), so twin mode can be switched on at start (``twin``) or from the panel.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from ..core.net import LOOPBACK_HOSTS
 from ..core.params import SessionParams
 from ..core.runner import SessionRunner
 from ..core.session import Session
+from ..core.twin import TwinPair, TwinSpec
 from .access import TOKEN_PARAM, AccessGate, guarded_viser_server, new_token, validate_token
 from .panel import DemoUI
 
@@ -60,9 +64,12 @@ class RunningDemo:
     """A running demo: stop it with :meth:`stop` (frees the port)."""
 
     session: Session
+    """The leader: the session the gizmo and the demo's own controls drive."""
     runner: SessionRunner
     server: viser.ViserServer
     ui: DemoUI
+    pair: TwinPair
+    """What the runner steps: the leader and, in twin mode, the twin (``pair.twin``)."""
     token: str | None = None
     """The access token the page and websocket require; None: none (loopback)."""
 
@@ -91,6 +98,7 @@ def start_demo(
     render_hz: float = 30.0,
     out: TextIO | None = None,
     token: str | None = None,
+    twin: TwinSpec | None = None,
 ) -> RunningDemo:
     """Build the session, runner, server and UI, and start the loops.
 
@@ -103,6 +111,8 @@ def start_demo(
         out: Where the non-loopback warning goes (``sys.stderr`` if None).
         token: Access token the page and websocket require (:func:`access_token`); None: a
             random one off loopback, none on loopback.
+        twin: Start in twin mode: a second world differing in this (built and attached
+            before the runner starts); None: one world (the panel can add a twin).
 
     Returns:
         The :class:`RunningDemo` (its ``url`` carries the token).
@@ -122,7 +132,10 @@ def start_demo(
             flush=True,
         )
     session = Session(params)
-    runner = SessionRunner(session, speed=speed)
+    pair = TwinPair(session)
+    if twin is not None:
+        pair.attach(twin.build(session.params), twin)
+    runner = SessionRunner(pair, speed=speed)
 
     def set_speed(factor: float) -> None:
         """The panel's speed selector: the runner's speed, and a notice of the change."""
@@ -134,13 +147,21 @@ def start_demo(
     gate = None if token is None else AccessGate(token)
     server = guarded_viser_server(host, port, gate, verbose=False)
     try:
-        ui = DemoUI(server, session, set_speed=set_speed, render_hz=render_hz, speed=speed)
+        ui = DemoUI(
+            server,
+            session,
+            set_speed=set_speed,
+            render_hz=render_hz,
+            speed=speed,
+            pair=pair,
+            twin=twin,
+        )
     except BaseException:
         server.stop()
         raise
     runner.start()
     ui.start()
-    return RunningDemo(session=session, runner=runner, server=server, ui=ui, token=token)
+    return RunningDemo(session=session, runner=runner, server=server, ui=ui, pair=pair, token=token)
 
 
 def run_demo(
@@ -152,6 +173,7 @@ def run_demo(
     telemetry: TelemetryParams | None = None,
     record: str | Path | None = None,
     token: str | None = None,
+    twin: TwinSpec | None = None,
 ) -> int:
     """Run the demo until Ctrl-C; prints the URL. Returns the exit status.
 
@@ -164,9 +186,16 @@ def run_demo(
         telemetry: Rerun telemetry (live mode, recordings directory); None: no rerun at all.
         record: Record the run to this ``.rrd`` file from the start.
         token: Access token (see :func:`start_demo`); the printed URL carries it.
+        twin: Start in twin mode (see :func:`start_demo`).
     """
     demo = start_demo(
-        host=host, port=port, params=params, speed=speed, render_hz=render_hz, token=token
+        host=host,
+        port=port,
+        params=params,
+        speed=speed,
+        render_hz=render_hz,
+        token=token,
+        twin=twin,
     )
     panel = None
     try:

@@ -14,6 +14,11 @@ alpha), the hand's translation gizmo (it sets the hand *target* with
 :class:`~cocarry.app.core.commands.SetHandTarget`) and the force/velocity arrows and labels
 (:class:`~cocarry.app.web.overlays.Overlays`). Every GUI handle, folder and scene node is
 declared in :attr:`DemoUI.elements` with what it reveals.
+
+Given the :class:`~cocarry.app.core.twin.TwinPair` the runner steps, the panel adds twin mode
+(:mod:`~cocarry.app.web.twin_panel`): the *Twin world* folder, the twin's translucent ghost
+(:mod:`~cocarry.app.web.ghost`), a second series per chart and the live scoreboard; Reset
+resets both worlds.
 """
 
 from __future__ import annotations
@@ -25,23 +30,22 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from functools import partial
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 import viser
 
-from ...controllers.admittance import AdmittanceParams
-from ...controllers.reference import ReferenceParams
-from ...scenes.human import HumanArmParams
-from ...scenes.mocap import MocapParams
 from ..core import commands as cmd
 from ..core.snapshot import SessionLike, Snapshot
+from ..core.twin import TwinPair, TwinSpec
 from ..paper.path import PathParams
 from .ordered import CommandLane, ordered_callback
 from .overlays import Overlays, add_ground, add_group, add_track, alpha_rgb, as_xyz
 from .render import GeomRenderer
 from .reveal import Elements, Reveals
-from .status import ChartBuffers, RenderStats, add_live_charts, status_markdown
+from .status import ChartBuffers, RenderStats, add_live_charts, chart_series, status_markdown
+from .tuning import build_tuning_folders, connect_tuning
+from .twin_panel import TwinPanel, world_labels
 
 __all__ = [
     "CONTROLLER_OPTIONS",
@@ -52,7 +56,6 @@ __all__ = [
 ]
 
 _LOG = logging.getLogger(__name__)
-_H = TypeVar("_H")
 
 OBJECT_OPTIONS = ("rigid", "partial", "rope")
 """Object presets offered in the dropdown."""
@@ -84,6 +87,10 @@ class DemoUI:
         render_hz: Render-loop rate [Hz], in [1, 120].
         track: The geometry of the path drawn on the floor (default :class:`PathParams`).
         speed: The runner's speed factor at start (shown in the selector).
+        pair: The :class:`~cocarry.app.core.twin.TwinPair` the runner steps (its leader is
+            ``session``): the panel gets the *Twin world* folder (:mod:`.twin_panel`), the
+            ghost and a second series per chart. None: one world, no twin folder.
+        twin: The twin attached at start (shown in the twin folder), or None.
 
     Call :meth:`start` to start the render thread and :meth:`close` to stop it.
     """
@@ -96,6 +103,8 @@ class DemoUI:
         render_hz: float = 30.0,
         track: PathParams | None = None,
         speed: float = 1.0,
+        pair: TwinPair | None = None,
+        twin: TwinSpec | None = None,
     ) -> None:
         if not (1.0 <= render_hz <= 120.0):
             raise ValueError(f"render_hz must be in [1, 120] Hz, got {render_hz}")
@@ -105,6 +114,7 @@ class DemoUI:
         self.track = PathParams() if track is None else track
         self._set_speed = set_speed
         self._speed0 = float(speed)
+        self._twin0 = twin
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._tls = threading.local()
@@ -115,6 +125,9 @@ class DemoUI:
         self._dragging: dict[int, float] = {}  # client id -> wall time of its last drag message
         self._last_user_target_t = -math.inf
         self._charts = ChartBuffers()
+        self._chart_labels: tuple[str, ...] = ("",)
+        self.pair = pair
+        self.twin_panel: TwinPanel | None = None
         self._last_plot_wall = 0.0
         self._last_status_wall = 0.0
         self._last_step = -1
@@ -200,6 +213,7 @@ class DemoUI:
         status = gui.add_markdown("**starting…**")
         self.status = self.elements.add("status", status, reveals=Reveals.CONTROL_STATE)
         self._build_object_folder(snap)
+        self._build_twin_folder()
         self._build_simulation_folder()
         self._build_tuning_folders()
         self._build_charts()
@@ -244,6 +258,21 @@ class DemoUI:
         self.deformability_slider.on_update(self._guard(self._on_deformability))
         self.controller_dropdown.on_update(self._guard(self._on_controller))
 
+    def _build_twin_folder(self) -> None:
+        """The *Twin world* folder (:class:`~.twin_panel.TwinPanel`), when a pair is given."""
+        pair = self.pair
+        if pair is not None:
+            self.twin_panel = TwinPanel(
+                self.server,
+                self.elements,
+                self._add_folder,
+                self._guard,
+                self._set_programmatically,
+                pair,
+                self._twin0,
+                blinded=lambda: self.session is not pair.leader,  # a study's proxy holds it
+            )
+
     def _build_simulation_folder(self) -> None:
         """Reset, pause, tare, speed and the velocity-arrow toggle.
 
@@ -284,103 +313,22 @@ class DemoUI:
                 gui.add_checkbox("Show v_h, v_adm, v_d arrows", False),
                 reveals=Reveals.CONTROL_STATE,
             )
-        self.reset_button.on_click(self._guard(lambda _e: self._send(cmd.Reset())))
+        self.reset_button.on_click(self._guard(self._on_reset))
         self.pause_button.on_click(self._guard(self._on_pause))
         self.tare_button.on_click(self._guard(lambda _e: self._send(cmd.Tare())))
         self.speed_dropdown.on_update(self._guard(self._on_speed))
 
     def _build_tuning_folders(self) -> None:
-        """Sliders of the control laws and the human model, at their default parameters."""
-        gui, tuning = self.server.gui, Reveals.TUNING
-
-        def add(name: str, handle: _H) -> _H:
-            return self.elements.add(name, handle, reveals=tuning)
-
-        adm, ref, arm, mocap = (
-            AdmittanceParams(),
-            ReferenceParams(),
-            HumanArmParams(),
-            MocapParams(),
-        )
-        m0 = adm.mass_kg[0] if isinstance(adm.mass_kg, tuple) else float(adm.mass_kg)
-        dmp0 = adm.damping_ns_m[0] if isinstance(adm.damping_ns_m, tuple) else adm.damping_ns_m
-        with self._add_folder("Admittance", tuning, expand_by_default=False):
-            self.mass_slider = add(
-                "mass_slider", gui.add_slider("M [kg]", 0.5, 30.0, 0.5, float(m0))
-            )
-            self.damping_slider = add(
-                "damping_slider", gui.add_slider("D [N·s/m]", 5.0, 150.0, 1.0, float(dmp0))
-            )
-        with self._add_folder("Reference generator", tuning, expand_by_default=False):
-            self.window_slider = add(
-                "window_slider", gui.add_slider("W_l [s]", 0.05, 2.0, 0.05, ref.window_s)
-            )
-            self.eps_number = add(
-                "eps_number",
-                gui.add_number(
-                    "eps [m]", ref.eps_m, min=1e-6, max=1.0, step=1e-5, hint="regulariser of eq. 4"
-                ),
-            )
-        with self._add_folder("Whole-body tracking", tuning, expand_by_default=False):
-            self.k_trans_slider = add(
-                "k_trans_slider", gui.add_slider("K translation [1/s]", 0.1, 5.0, 0.1, 1.0)
-            )
-            self.k_rot_slider = add(
-                "k_rot_slider", gui.add_slider("K rotation [1/s]", 0.01, 2.0, 0.01, 0.1)
-            )
-        with self._add_folder("Human", tuning, expand_by_default=False):
-            self.arm_stiffness_slider = add(
-                "arm_stiffness_slider",
-                gui.add_slider("Arm stiffness [N/m]", 50.0, 3000.0, 10.0, arm.stiffness_n_m),
-            )
-            self.arm_damping_slider = add(
-                "arm_damping_slider",
-                gui.add_slider("Arm damping [N·s/m]", 2.0, 200.0, 1.0, arm.damping_ns_m),
-            )
-            self.mocap_slider = add(
-                "mocap_slider", gui.add_slider("MoCap rate [Hz]", 10.0, 500.0, 1.0, mocap.rate_hz)
-            )
-        self._connect_tuning()
-
-    def _connect_tuning(self) -> None:
-        """Each tuning slider sends its command (both values of a pair on either's change) to
-        the session :attr:`session` holds when it fires (the study swaps in a proxy)."""
-        submit = self._send
-        admittance = self._guard(
-            lambda _e: submit(
-                cmd.SetAdmittance(float(self.mass_slider.value), float(self.damping_slider.value))
-            )
-        )
-        self.mass_slider.on_update(admittance)
-        self.damping_slider.on_update(admittance)
-        reference = self._guard(
-            lambda _e: submit(
-                cmd.SetReference(float(self.window_slider.value), float(self.eps_number.value))
-            )
-        )
-        self.window_slider.on_update(reference)
-        self.eps_number.on_update(reference)
-        tracking = self._guard(
-            lambda _e: submit(
-                cmd.SetTrackingGain(
-                    float(self.k_trans_slider.value), float(self.k_rot_slider.value)
-                )
-            )
-        )
-        self.k_trans_slider.on_update(tracking)
-        self.k_rot_slider.on_update(tracking)
-        human = self._guard(
-            lambda _e: submit(
-                cmd.SetHumanArm(
-                    float(self.arm_stiffness_slider.value), float(self.arm_damping_slider.value)
-                )
-            )
-        )
-        self.arm_stiffness_slider.on_update(human)
-        self.arm_damping_slider.on_update(human)
-        self.mocap_slider.on_update(
-            self._guard(lambda _e: submit(cmd.SetMocap(float(self.mocap_slider.value))))
-        )
+        """The tuning folders (:mod:`.tuning`); each handle is also an attribute here."""
+        t = build_tuning_folders(self.server.gui, self.elements, self._add_folder)
+        self.mass_slider, self.damping_slider = t.mass_slider, t.damping_slider
+        self.window_slider, self.eps_number = t.window_slider, t.eps_number
+        self.k_trans_slider, self.k_rot_slider = t.k_trans_slider, t.k_rot_slider
+        self.arm_stiffness_slider = t.arm_stiffness_slider
+        self.arm_damping_slider = t.arm_damping_slider
+        self.mocap_slider = t.mocap_slider
+        # each sends to the session :attr:`session` holds when it fires (the study's proxy)
+        connect_tuning(t, self._guard, self._send)
 
     def _build_charts(self) -> None:
         """The live alpha and |F_H| charts (:func:`~cocarry.app.web.status.add_live_charts`)."""
@@ -417,6 +365,12 @@ class DemoUI:
 
     def _on_controller(self, _event: Any) -> None:
         self._send(cmd.SetController(str(self.controller_dropdown.value)))
+
+    def _on_reset(self, _event: Any) -> None:
+        """Reset resets both worlds."""
+        self._send(cmd.Reset())
+        if self.twin_panel is not None:
+            self.twin_panel.reset()
 
     def _on_pause(self, _event: Any) -> None:
         self._send(cmd.SetPaused(not self.last_snapshot.paused))
@@ -471,6 +425,8 @@ class DemoUI:
         if self._thread is not None:
             self._thread.join(timeout_s)
         self._thread = None
+        if self.twin_panel is not None:
+            self.twin_panel.close()
 
     def _loop(self) -> None:
         period = 1.0 / self.render_hz
@@ -514,8 +470,11 @@ class DemoUI:
             mid = self.renderer.object_midpoint()
             self.overlays.update(snap, alpha, mid, show_velocities)
             self._sync_gizmo(snap, now)
+            twin = None if self.twin_panel is None else self.twin_panel.render()
         self._sync_panel(snap)
-        self._update_plots(snap, alpha, now)
+        self._update_plots(snap, alpha, now, twin)
+        if self.twin_panel is not None:
+            self.twin_panel.after_frame(snap, twin, now)
         self._update_status(snap, now)
         self._show_notices(snap)
 
@@ -560,17 +519,25 @@ class DemoUI:
                 viser.Icon.PLAYER_PLAY if snap.paused else viser.Icon.PLAYER_PAUSE
             )
 
-    def _update_plots(self, snap: Snapshot, alpha: float, now: float) -> None:
-        """Buffer each new step; send the charts at most every 0.1 s."""
+    def _update_plots(
+        self, snap: Snapshot, alpha: float, now: float, twin: Snapshot | None = None
+    ) -> None:
+        """Buffer each new step (and the twin's values); send the charts at most every 0.1 s,
+        with one series per world, labelled by :func:`~.twin_panel.world_labels`."""
         if snap.step != self._last_step:
             self._last_step = snap.step
-            self._charts.add(snap, alpha)
+            self._charts.add(snap, alpha, twin)
         if now - self._last_plot_wall < 0.1 or not self._charts:
             return
         self._last_plot_wall = now
-        t, alphas, forces = self._charts.series()
-        self.alpha_plot.data = (t, alphas)
-        self.force_plot.data = (t, forces)
+        labels = world_labels(snap, twin) if self._charts.has_twin and twin else ("",)
+        alpha_data, force_data = self._charts.chart_data()
+        if labels != self._chart_labels and len(labels) == len(alpha_data) - 1:
+            self._chart_labels = labels
+            self.alpha_plot.series, self.force_plot.series = chart_series(labels)
+        if len(self._chart_labels) == len(alpha_data) - 1:
+            self.alpha_plot.data = alpha_data
+            self.force_plot.data = force_data
 
     def _update_status(self, snap: Snapshot, now: float) -> None:
         """The status line, at most every 0.25 s."""

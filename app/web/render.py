@@ -65,9 +65,13 @@ class GeomRenderer:
         scene: The viser scene to draw into.
         model: The model to render (read only).
         root: Scene-tree path under which the batches are created.
+        opacity: Draw every batch translucent at this opacity, without shadows (a ghost of
+            the world); None: opaque, except the ``ghost`` geoms.
     """
 
-    def __init__(self, scene: viser.SceneApi, model: Any, root: str = "/mj") -> None:
+    def __init__(
+        self, scene: viser.SceneApi, model: Any, root: str = "/mj", opacity: float | None = None
+    ) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.root = root
@@ -82,7 +86,7 @@ class GeomRenderer:
                 continue
             verts, faces = self._mesh_of(shape)
             n = len(batch.geom_ids)
-            translucent = kind == "ghost"
+            translucent = kind == "ghost" or opacity is not None
             batch.handle = scene.add_batched_meshes_simple(
                 f"{root}/{kind}_{shape}",
                 verts,
@@ -92,9 +96,9 @@ class GeomRenderer:
                 batched_scales=np.asarray(batch.scales, dtype=np.float32),
                 batched_colors=np.asarray(batch.colors, dtype=np.uint8),
                 batched_opacities=(
-                    np.asarray(batch.opacities, dtype=np.float32) if translucent else None
+                    np.asarray(batch.opacities, dtype=np.float32) if kind == "ghost" else None
                 ),
-                opacity=1.0 if translucent else None,
+                opacity=(1.0 if opacity is None else opacity) if translucent else None,
                 flat_shading=shape == "box",
                 cast_shadow=not translucent,
                 lod="off",

@@ -147,6 +147,9 @@ def attach_telemetry(
             telemetry.start_recording(path=record)
         telemetry.start()
         panel = RerunPanel(demo.server, telemetry, getattr(demo.ui, "elements", None))
+        twin_panel = getattr(demo.ui, "twin_panel", None)
+        if twin_panel is not None:  # twin mode: the twin streams and records under /twin
+            twin_panel.on_twin_change(telemetry.set_twin)
     except BaseException:
         telemetry.close()
         raise

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, TextIO
 import viser
 
 from ..core import commands as cmd
+from ..core.memory import pin_mmap_threshold
 from ..core.net import LOOPBACK_HOSTS
 from ..core.params import SessionParams
 from ..core.runner import SessionRunner
@@ -131,6 +132,7 @@ def start_demo(
             file=sys.stderr if out is None else out,
             flush=True,
         )
+    pin_mmap_threshold()  # a demo runs for hours and rebuilds worlds: docs/session.md
     session = Session(params)
     pair = TwinPair(session)
     if twin is not None:

@@ -21,6 +21,7 @@ from conftest import FastParams
 from rerun.chunk import RrdReader
 
 from cocarry.app.core import commands as cmd
+from cocarry.app.core.inputs import InputError
 from cocarry.app.core.journal import (
     CommandJournal,
     JournalEntry,
@@ -32,16 +33,19 @@ from cocarry.app.core.session import Session
 from cocarry.app.core.steplog import COLUMN
 from cocarry.app.experiment.files import METRIC_KEYS, TIMESERIES_COLUMNS, read_csv
 from cocarry.app.experiment.replay import (
+    RecordedPath,
     ReplayError,
     ReplayOverrides,
     ReplayPlan,
     replay,
     replay_metrics,
 )
-from cocarry.app.experiment.replay_command import load_plan
-from cocarry.app.paper.path import min_jerk
+from cocarry.app.experiment.replay_command import load_path, load_plan
+from cocarry.app.experiment.trial import INTERVAL_ENTITY, PATH_ENTITY, Trial
+from cocarry.app.paper.path import INTERVAL_NAMES, min_jerk
 from cocarry.app.paper.timing import paper_path_target
 from cocarry.app.telemetry import blueprint as bp
+from cocarry.app.telemetry.labels import label_runs, labels_at, log_json, log_step_labels
 from cocarry.app.telemetry.params import TelemetryParams
 from cocarry.app.telemetry.stream import Telemetry
 from cocarry.scenes.objects import object_preset
@@ -359,6 +363,9 @@ def test_cocarry_replay_writes_the_trial_files_and_a_replayable_recording(
     plan = load_plan(recorded["path"])
     assert len(ts["t"]) == plan.last_step - plan.start_step
     assert metrics["completion_time_s"] == pytest.approx(len(ts["t"]) * 0.002)
+    # No trial labels in a demo-like recording: whole-run figures, interval 0 on every row.
+    assert [iv["name"] for iv in metrics["intervals"]] == ["run"]
+    assert not ts["interval"].any() and "(whole run)" in first.stderr
 
     second = _cli(["again.rrd", "--out", "b"], tmp_path)
     assert second.returncode == 0, second.stderr
@@ -451,3 +458,143 @@ def test_a_recording_replay_refuses_is_one_line_and_exit_2(
     assert message in flat, text
     assert "cocarry replay:" in flat or "Error parsing" in flat, text
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------------ trial recordings
+@pytest.fixture(scope="module")
+def trial_recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """``cocarry trial --record`` in this process (0.4 scale: 5730 steps): files, recording."""
+    root = tmp_path_factory.mktemp("trial")
+    trial = Trial(
+        object="partial",
+        controller="aci",
+        subject=2,
+        seed=0,
+        out=root / "trial",
+        record=root / "trial.rrd",
+        scale=0.4,
+    )
+    assert trial.run() == 0
+    return {"root": root, "rrd": root / "trial.rrd", "out": root / "trial"}
+
+
+def test_a_trial_recording_replays_to_the_trials_own_metrics_per_interval(
+    trial_recorded: dict[str, Any],
+) -> None:
+    """Replayed under its own controller, a trial's recording gives the trial's metrics.json:
+    the same five intervals with the same alpha and |F_H| (max abs difference 0.0; the
+    tolerance 1e-9 is there only to print it), D_AM, effort and completion time. The
+    replay's rows are the trial's from the file's first logged row (step 5) to its last;
+    the first 4 are only re-created, all are outside the task (the pre-roll)."""
+    out = trial_recorded["root"] / "replay"
+    args = [str(trial_recorded["rrd"]), "--out", str(out), "--record", "again.rrd"]
+    first = _cli(args, out.parent)
+    assert first.returncode == 0, first.stderr
+    assert "(per interval)" in first.stderr
+    trial = json.loads((trial_recorded["out"] / "metrics.json").read_text())
+    replayed = json.loads((out / "metrics.json").read_text())
+    assert [iv["name"] for iv in replayed["intervals"]] == list(INTERVAL_NAMES)
+    a, t = (
+        np.array([[iv["alpha_mean"], iv["force_mean_n"]] for iv in m["intervals"]])
+        for m in (replayed, trial)
+    )
+    diff = np.abs(a - t).max()
+    print(f"trial vs its replay, per-interval alpha and |F_H|: max abs difference {diff}")
+    assert diff <= 1e-9
+    assert replayed == trial  # every key, subject and seed included
+    # timeseries.csv: the trial's rows and labels on every step the file covers.
+    ts, rs = read_csv(trial_recorded["out"] / "timeseries.csv"), read_csv(out / "timeseries.csv")
+    common, i, j = np.intersect1d(ts["t"], rs["t"], return_indices=True)
+    assert len(common) == len(rs["t"]) >= len(ts["t"]) - 8
+    for column in TIMESERIES_COLUMNS:
+        assert np.array_equal(ts[column][i], rs[column][j]), column
+    assert set(np.unique(rs["interval"])) == {0, 1, 2, 3, 4, 5}
+    # The replay's own recording carries the labels too: it replays per interval again.
+    again = _cli(["again.rrd", "--out", "again"], out.parent)
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out.parent / "again" / "metrics.json").read_text()) == trial
+
+
+def test_a_trial_replayed_under_admittance_has_alpha_0_in_every_interval(
+    trial_recorded: dict[str, Any],
+) -> None:
+    """The same recorded hand targets under admittance: alpha is 0 in every interval (the
+    baseline has no v_h term), the intervals are the trial's (same labels, same steps), and
+    sideways on the partial strip (47 % transmission) the human pulls harder without ACI."""
+    rrd = trial_recorded["rrd"]
+    path = load_path(rrd)
+    assert path is not None and (path.subject, path.seed) == (2, 0)
+    plan = load_plan(rrd, ReplayOverrides(controller="admittance"))
+    adm = replay_metrics(replay(plan, path=path))
+    trial = json.loads((trial_recorded["out"] / "metrics.json").read_text())
+    assert adm["controller"] == "admittance"
+    assert [iv["alpha_mean"] for iv in adm["intervals"]] == [0.0] * len(INTERVAL_NAMES)
+    span = ("name", "t_start_s", "t_end_s")
+    for a, t in zip(adm["intervals"], trial["intervals"], strict=True):
+        assert [a[k] for k in span] == [t[k] for k in span]
+    assert min(iv["alpha_mean"] for iv in trial["intervals"]) > 0.0  # ACI's was not
+    force = {iv["name"]: iv["force_mean_n"] for iv in adm["intervals"]}
+    aci = {iv["name"]: iv["force_mean_n"] for iv in trial["intervals"]}
+    print(f"mean |F_H| per interval, admittance {force}, aci {aci}")
+    assert force["right"] > 2 * aci["right"] and force["left"] > 2 * aci["left"]
+
+
+def test_step_labels_round_trip_through_their_run_boundaries() -> None:
+    rng = np.random.default_rng(3)
+    labels = np.repeat(rng.integers(0, 6, 40), rng.integers(1, 30, 40))
+    steps = np.arange(7, 7 + len(labels))
+    at, values = label_runs(steps, labels)
+    assert len(at) < len(labels) and np.array_equal(labels_at(at, values, steps), labels)
+    outside = np.array([0, 6, steps[-1] + 1, steps[-1] + 100])
+    assert np.array_equal(labels_at(at, values, outside, outside=-1), [-1, -1, -1, -1])
+    assert np.array_equal(labels_at(*label_runs(steps[:1], labels[:1]), steps[:1]), labels[:1])
+    with pytest.raises(ValueError, match="strictly increasing"):
+        label_runs(np.array([1, 1]), np.array([0, 0]))
+    with pytest.raises(ValueError, match="labels must be integers"):
+        label_runs(np.array([1, 2]), np.array([0.5, 0]))
+
+
+_PATH_HEADER: dict[str, Any] = {"format": "cocarry-path", "version": 1, "subject": 1, "seed": 0}
+
+
+@pytest.mark.parametrize(
+    ("header", "steps", "labels", "message"),
+    [
+        ({**_PATH_HEADER, "format": "x"}, [1], [0], "/paper/path is not a cocarry-path header"),
+        ({**_PATH_HEADER, "version": 2}, [1], [0], "/paper/path version 2 is not read"),
+        (_PATH_HEADER, [], [], "/paper/interval holds no interval label"),
+        (_PATH_HEADER, [1, 5], [0, 6], "holds 6, no interval .0 outside the task, 1..5: lower"),
+        (_PATH_HEADER, [1, 5], [0, -1], "holds -1, no interval"),
+        (_PATH_HEADER, [5, 1], [0, 1], "its steps are not increasing"),
+        ({**_PATH_HEADER, "seed": "a"}, [1], [0], "seed must be an integer, got 'a'"),
+    ],
+)
+def test_damaged_path_labels_are_named(
+    header: dict[str, Any], steps: list[int], labels: list[int], message: str
+) -> None:
+    with pytest.raises(ReplayError, match=message):
+        RecordedPath(header, np.array(steps, dtype=np.int64), np.array(labels, dtype=np.int64))
+
+
+def test_path_labels_in_a_file_are_read_or_refused_in_one_line(
+    tmp_path: Path, fast_params: FastParams
+) -> None:
+    """A file with the header but no labels (a trial cut before its end) replays whole-run
+    (None); labels that are no interval are refused with a line naming them."""
+    session = Session(fast_params())
+    files = {}
+    for name, labels in (("cut", None), ("bad", np.array([0, 0, 7, 7, 0]))):
+        files[name] = tmp_path / f"{name}.rrd"
+        tel = Telemetry(session, TelemetryParams())
+        tel.start_recording(path=files[name])
+        assert log_json(tel, PATH_ENTITY, _PATH_HEADER)
+        if labels is not None:
+            assert log_step_labels(tel, INTERVAL_ENTITY, np.arange(1, 6), labels)
+        for _ in range(10):
+            session.step()
+            tel.on_step()
+        tel.close()
+        assert not log_json(tel, PATH_ENTITY, _PATH_HEADER)  # no file open any more
+    assert load_path(files["cut"]) is None
+    with pytest.raises(InputError, match=r"bad.rrd': /paper/interval holds 7, no interval"):
+        load_path(files["bad"])

@@ -9,7 +9,9 @@ file (the prefix) and every command applied while it was written. :class:`Replay
 that (with the overrides applied) and :func:`run_replay` steps a fresh session through it:
 the origin's settings, a reset, then each command at its step relative to the origin, up to
 the recording's last step. Results (:func:`replay`) are the rows of the file's steps only;
-the steps before the file only re-create the state the file starts from.
+the steps before the file only re-create the state the file starts from. A trial's recording
+also says which interval of the paper's path each step belongs to (:class:`RecordedPath`):
+its replay is then reported per interval, like the trial.
 
 Steps: ``step`` is ``Session.step_count`` of the recorded session. A command journaled at
 ``step`` acts on the step whose row is ``step + 1``; the reported rows are the steps
@@ -33,10 +35,13 @@ from ..core.params import SessionParams, check_controller, check_object
 from ..core.session import Session
 from ..core.steplog import CHANNELS, COLUMN
 from ..paper.metrics import step_rows_metrics
+from ..paper.path import INTERVAL_NAMES
+from ..telemetry.labels import labels_at
 from .files import HUMAN_COLUMNS, METRIC_KEYS, TIMESERIES_COLUMNS, _write_csv
-from .trial import _controller_params
+from .trial import INTERVAL_ENTITY, PATH_ENTITY, PATH_FORMAT, PATH_VERSION, _controller_params
 
 __all__ = [
+    "RecordedPath",
     "ReplayError",
     "ReplayOverrides",
     "ReplayPlan",
@@ -257,6 +262,69 @@ def _step(value: Any, what: str) -> int:
     return value
 
 
+@dataclasses.dataclass(frozen=True)
+class RecordedPath:
+    """What a trial's recording (``cocarry trial --record``) says of the paper's path: the
+    interval of each of its steps, and whose path it was.
+
+    Attributes:
+        header: The :data:`~.trial.PATH_ENTITY` header (JSON data): ``format``, ``version``,
+            ``path`` (PathParams), ``start_m``, ``plane_offset_m``, ``subject``, ``seed``,
+            ``population_seed``.
+        steps: Recorded steps of the :data:`~.trial.INTERVAL_ENTITY` samples (the first and
+            the last step of every run of equal labels), strictly increasing, Shape (m,).
+        labels: The interval at those steps: 0 outside the task, k in 1..5
+            ``INTERVAL_NAMES[k - 1]``, Shape (m,).
+
+    Raises:
+        ReplayError: Not a header of a version read here, no label, or a label that is no
+            interval (named).
+    """
+
+    header: Mapping[str, Any]
+    steps: np.ndarray
+    labels: np.ndarray
+
+    def __post_init__(self) -> None:
+        h = self.header
+        if not isinstance(h, Mapping) or h.get("format") != PATH_FORMAT:
+            raise ReplayError(f"{PATH_ENTITY} is not a {PATH_FORMAT} header")
+        if h.get("version") != PATH_VERSION:
+            raise ReplayError(
+                f"{PATH_ENTITY} version {h.get('version')!r} is not read by this version "
+                f"(reads {PATH_VERSION})"
+            )
+        steps, labels = np.asarray(self.steps), np.asarray(self.labels)
+        if steps.ndim != 1 or steps.shape != labels.shape or not len(steps):
+            raise ReplayError(f"{INTERVAL_ENTITY} holds no interval label")
+        if np.any(np.diff(steps) <= 0):
+            raise ReplayError(f"{INTERVAL_ENTITY}: its steps are not increasing")
+        bad = labels[(labels < 0) | (labels > len(INTERVAL_NAMES))]
+        if len(bad):
+            raise ReplayError(
+                f"{INTERVAL_ENTITY} holds {int(bad[0])}, no interval (0 outside the task, "
+                f"1..{len(INTERVAL_NAMES)}: {', '.join(INTERVAL_NAMES)})"
+            )
+        for key in ("subject", "seed"):
+            value = h.get(key)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ReplayError(f"{PATH_ENTITY}: {key} must be an integer, got {value!r}")
+
+    @property
+    def subject(self) -> int | None:
+        """The virtual subject whose motion was recorded."""
+        return self.header.get("subject")
+
+    @property
+    def seed(self) -> int | None:
+        """The trial seed (the repetition) of the recorded motion."""
+        return self.header.get("seed")
+
+    def interval(self, steps: np.ndarray) -> np.ndarray:
+        """The interval of each recorded step (0 outside the labelled steps), int8, Shape (n,)."""
+        return labels_at(self.steps, self.labels, steps, outside=0).astype(np.int8)
+
+
 StepHook = Callable[[Session], None]
 """Called with the replay's session."""
 
@@ -300,17 +368,31 @@ class ReplayResult:
         session: The session after the last step.
         rows: Step-log rows of steps ``start_step + 1 .. last_step``, Shape (n, len(CHANNELS));
             the ``step`` column holds the *recorded* step numbers.
+        path: The recording's path labels, or None (not a trial's recording).
+        interval: Interval label of each row from ``path`` (0 outside the task), Shape (n,);
+            None without ``path``.
     """
 
     plan: ReplayPlan
     session: Session
     rows: np.ndarray
+    path: RecordedPath | None = None
+    interval: np.ndarray | None = None
+
+    @property
+    def per_interval(self) -> bool:
+        """Whether the figures are per interval: the rows are labelled and some are in one."""
+        return self.interval is not None and bool(np.any(self.interval > 0))
 
 
 def replay(
-    plan: ReplayPlan, on_step: StepHook | None = None, on_start: StepHook | None = None
+    plan: ReplayPlan,
+    on_step: StepHook | None = None,
+    on_start: StepHook | None = None,
+    path: RecordedPath | None = None,
 ) -> ReplayResult:
-    """:func:`run_replay`, keeping the rows of the recording's steps (every step's row)."""
+    """:func:`run_replay`, keeping the rows of the recording's steps (every step's row),
+    labelled with ``path``'s intervals when the recording has them."""
     blocks: list[np.ndarray] = []
     first_rel = plan.start_step - plan.origin_step  # rows after this step count are kept
     seq = 0
@@ -328,19 +410,20 @@ def replay(
     session = run_replay(plan, collect, on_start)
     rows = np.concatenate(blocks) if blocks else np.zeros((0, len(CHANNELS)))
     rows[:, COLUMN["step"]] += plan.origin_step
-    return ReplayResult(plan, session, rows)
+    interval = None if path is None else path.interval(rows[:, COLUMN["step"]])
+    return ReplayResult(plan, session, rows, path, interval)
 
 
 def replay_metrics(result: ReplayResult) -> dict[str, Any]:
     """``metrics.json`` of a replay: the keys of ``cocarry trial``'s (:data:`METRIC_KEYS`).
 
-    A recording does not say which of its steps belong to which of the paper's intervals
-    (a trial's virtual human knows it, its recording does not log it), so the figures are
-    the whole file's: ``completion_time_s`` is its duration [s], ``alignment_m`` D_AM from
-    its first row [m], ``effort_proxy_n`` the mean ``|human_f|`` [N], and ``intervals`` one
-    entry named ``run`` (:data:`~cocarry.app.paper.metrics.INTERVAL_KEYS`) over every row.
-    ``subject`` and ``seed`` are None; ``object`` and ``controller`` are the replay's at its
-    end.
+    Per interval (:attr:`ReplayResult.per_interval`: a trial's recording) exactly as the
+    trial computes them, on the replayed rows with the recorded labels: ``completion_time_s``
+    [s], ``alignment_m`` D_AM [m], ``effort_proxy_n`` [N] over the task's rows and the five
+    ``intervals``; ``subject`` and ``seed`` are the recorded motion's. Otherwise (no labels)
+    the whole file's: its duration, D_AM from its first row, the mean ``|human_f|`` and one
+    interval named ``run`` (:data:`~cocarry.app.paper.metrics.INTERVAL_KEYS`) over every row;
+    ``subject`` and ``seed`` are None. ``object`` and ``controller`` are the replay's at its end.
 
     Raises:
         ReplayError: The recording holds no step.
@@ -348,15 +431,19 @@ def replay_metrics(result: ReplayResult) -> dict[str, Any]:
     rows, session = result.rows, result.session
     if not len(rows):
         raise ReplayError("the recording holds no control step")
-    whole = step_rows_metrics(rows, np.ones(len(rows), dtype=np.int8), session.control_dt_s)
-    run = {**whole["intervals"][0], "name": "run"}
+    dt = session.control_dt_s
+    who: dict[str, Any] = {"subject": None, "seed": None}
+    if result.per_interval and result.path is not None and result.interval is not None:
+        figures = step_rows_metrics(rows, result.interval, dt)
+        who = {"subject": result.path.subject, "seed": result.path.seed}
+    else:
+        whole = step_rows_metrics(rows, np.ones(len(rows), dtype=np.int8), dt)
+        figures = {**whole, "intervals": [{**whole["intervals"][0], "name": "run"}]}
     return {
         "object": session.world.object_params.name,
         "controller": session.controller.name,
-        "subject": None,
-        "seed": None,
-        **whole,
-        "intervals": [run],
+        **who,
+        **figures,
         "params": _controller_params(session),
     }
 
@@ -365,8 +452,8 @@ def write_replay(
     result: ReplayResult, out: str | Path, metrics: dict[str, Any] | None = None
 ) -> list[Path]:
     """Write ``metrics.json`` (``metrics``, default :func:`replay_metrics`), ``timeseries.csv``
-    and ``human.csv`` (the columns of ``cocarry trial``'s; ``interval`` 0 on every row: no
-    paper interval is known) into ``out`` (created).
+    and ``human.csv`` (the columns of ``cocarry trial``'s; ``interval`` the recorded label of
+    each row, 0 on every row of a recording without labels) into ``out`` (created).
 
     Returns:
         The paths written.
@@ -375,7 +462,7 @@ def write_replay(
     folder.mkdir(parents=True, exist_ok=True)
     metrics = replay_metrics(result) if metrics is None else metrics
     rows = result.rows
-    labels = np.zeros(len(rows))
+    labels = np.zeros(len(rows)) if result.interval is None else result.interval.astype(float)
 
     def table(columns: Sequence[str]) -> np.ndarray:
         return np.column_stack([labels if c == "interval" else rows[:, COLUMN[c]] for c in columns])

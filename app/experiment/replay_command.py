@@ -1,5 +1,6 @@
 """``cocarry replay FILE.rrd``: re-run a recording headless from its journal and write the
-files of ``cocarry trial`` (:mod:`.replay` is the engine; docs/replay.md what it guarantees).
+files of ``cocarry trial``, per interval for a trial's recording (:mod:`.replay` is the engine;
+docs/replay.md what it guarantees).
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from ..core.inputs import (
     prepare_output_file,
 )
 from ..core.session import Session
+from ..core.steplog import COLUMN
 from .replay import (
+    RecordedPath,
     ReplayError,
     ReplayOverrides,
     ReplayPlan,
@@ -31,8 +34,9 @@ from .replay import (
     replay_metrics,
     write_replay,
 )
+from .trial import INTERVAL_ENTITY, PATH_ENTITY
 
-__all__ = ["Replay", "check_recording_file", "load_plan", "logged_steps"]
+__all__ = ["Replay", "check_recording_file", "load_path", "load_plan", "logged_steps"]
 
 
 def check_recording_file(path: Path, flag: str = "FILE") -> None:
@@ -68,6 +72,28 @@ def load_plan(path: Path, overrides: ReplayOverrides | None = None) -> ReplayPla
         raise InputError(f"{str(path)!r}: {error}") from None
 
 
+def load_path(path: Path) -> RecordedPath | None:
+    """The path labels of a trial's recording (:data:`~.trial.PATH_ENTITY` and
+    :data:`~.trial.INTERVAL_ENTITY`), or None for a recording without them (a demo or study
+    recording, or a trial's cut before it ended: the labels are written at its end).
+
+    Raises:
+        InputError: Labels or a header that are damaged or of another version (one line).
+    """
+    from ..telemetry.labels import read_step_labels
+
+    try:
+        header, steps, labels = read_step_labels(path, INTERVAL_ENTITY, PATH_ENTITY)
+    except ValueError as error:
+        raise InputError(str(error)) from None
+    if header is None or not len(steps):
+        return None
+    try:
+        return RecordedPath(header, steps, labels)
+    except ReplayError as error:
+        raise InputError(f"{str(path)!r}: {error}") from None
+
+
 def logged_steps(path: Path) -> tuple[int, int]:
     """The steps of the first and the last logged row (alpha) of a recording.
 
@@ -95,13 +121,15 @@ def logged_steps(path: Path) -> tuple[int, int]:
 
 class _Recorder:
     """``--record``: a :class:`~cocarry.app.telemetry.run_recorder.RunRecorder` of the replay
-    from the recording's first step on, so the new file covers the same steps."""
+    from the recording's first step on, so the new file covers the same steps; a trial's path
+    labels go into it too (:meth:`log_path`), so it replays per interval again."""
 
     def __init__(self, file: Path, start_rel: int) -> None:
-        from ..telemetry.params import TelemetryError  # ImportError: not available
+        from ..telemetry import labels  # ImportError: not available
+        from ..telemetry.params import TelemetryError
         from ..telemetry.run_recorder import RunRecorder
 
-        self._recorder_cls, self._error_cls = RunRecorder, TelemetryError
+        self._recorder_cls, self._error_cls, self._labels = RunRecorder, TelemetryError, labels
         self.file, self.start_rel = file, start_rel
         self.recorder: RunRecorder | None = None
 
@@ -115,9 +143,30 @@ class _Recorder:
         elif self.recorder is not None:
             self.recorder.on_step()
 
+    def log_path(self, result: ReplayResult) -> None:
+        """The recording's path header and each row's interval, on the replay's own steps
+        (counted from its origin); call before :meth:`close`. Nothing without labels."""
+        telemetry = None if self.recorder is None else self.recorder.telemetry
+        if telemetry is None or result.path is None or result.interval is None:
+            return
+        self._labels.log_json(telemetry, PATH_ENTITY, dict(result.path.header))
+        steps = result.rows[:, COLUMN["step"]] - result.plan.origin_step
+        self._labels.log_step_labels(telemetry, INTERVAL_ENTITY, steps, result.interval)
+
     def close(self) -> None:
         if self.recorder is not None:
             self.recorder.stop()
+
+
+def _figures(metrics: dict[str, Any]) -> str:
+    """alpha and |F_H| per interval (``[a b c d e]``) or of the whole run."""
+    intervals = metrics["intervals"]
+    if len(intervals) == 1 and intervals[0]["name"] == "run":
+        run = intervals[0]
+        return f"alpha {run['alpha_mean']:.2f}, |F_H| {run['force_mean_n']:.1f} N (whole run)"
+    alphas = " ".join(f"{iv['alpha_mean']:.2f}" for iv in intervals)
+    forces = " ".join(f"{iv['force_mean_n']:.1f}" for iv in intervals)
+    return f"alpha [{alphas}], |F_H| [{forces}] N (per interval)"
 
 
 def _summary_line(file: Path, result: ReplayResult, metrics: dict[str, Any], wall_s: float) -> str:
@@ -125,14 +174,14 @@ def _summary_line(file: Path, result: ReplayResult, metrics: dict[str, Any], wal
     plan, session = result.plan, result.session
     o = plan.overrides
     changed = [f"--{k} {v}" for k, v in dataclasses.asdict(o).items() if v is not None]
-    run = metrics["intervals"][0]
     return (
         f"replay {file.name} ({', '.join(changed) or 'as recorded'}): "
         f"{metrics['object']}/{metrics['controller']}, steps {plan.start_step + 1}-"
-        f"{plan.last_step} ({metrics['completion_time_s']:.1f} s, "
+        f"{plan.last_step} ({len(result.rows) * session.control_dt_s:.1f} s, "
         f"{plan.start_step - plan.origin_step} re-created before the file), "
+        f"t_c {metrics['completion_time_s']:.1f} s, "
         f"D_AM {metrics['alignment_m']:.3f} m, effort {metrics['effort_proxy_n']:.1f} N, "
-        f"alpha {run['alpha_mean']:.2f}, |F_H| {run['force_mean_n']:.1f} N, "
+        f"{_figures(metrics)}, "
         f"automatic resets {session.auto_resets}, wall {wall_s:.1f} s"
     )
 
@@ -141,7 +190,8 @@ def _summary_line(file: Path, result: ReplayResult, metrics: dict[str, Any], wal
 class Replay:
     """Re-run a recorded session (.rrd) headless, under its own or another controller,
     object or deformability. Writes ``OUT/metrics.json``, ``OUT/timeseries.csv`` and
-    ``OUT/human.csv`` (the files of ``cocarry trial``; whole-run figures: docs/replay.md).
+    ``OUT/human.csv`` (the files of ``cocarry trial``: per interval for a trial's recording,
+    else whole-run figures; docs/replay.md).
     """
 
     file: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="FILE.rrd")]
@@ -184,6 +234,7 @@ class Replay:
                 written (both checked before the replay).
         """
         plan = load_plan(Path(self.file), self.overrides())
+        path = load_path(Path(self.file))
         if self.record is not None:
             prepare_output_file(self.record, "--record")
         prepare_output_dir(self.out, "--out")
@@ -196,7 +247,9 @@ class Replay:
                 return 2
         wall0 = time.perf_counter()
         try:
-            result = replay(plan, on_start=recorder, on_step=recorder)
+            result = replay(plan, on_start=recorder, on_step=recorder, path=path)
+            if recorder is not None:
+                recorder.log_path(result)
         finally:
             if recorder is not None:
                 recorder.close()

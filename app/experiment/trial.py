@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import tyro
 
 from ..core.inputs import (
@@ -27,16 +28,18 @@ from ..core.inputs import (
     prepare_output_dir,
     prepare_output_file,
 )
+from ..core.journal import params_to_json
 from ..core.params import SessionParams, check_controller, check_object
 from ..core.session import Session
+from ..core.steplog import COLUMN
 from ..paper.metrics import step_rows_metrics, step_rows_moving_alpha
-from ..paper.path import PathParams, path_waypoints
+from ..paper.path import INTERVAL_NAMES, PathParams, path_waypoints
 from .files import TrialResult, write_trial
 from .player import PathPlayer
 from .subjects import make_subject
 from .virtual_human import HumanBehaviour
 
-__all__ = ["Trial", "run_trial"]
+__all__ = ["INTERVAL_ENTITY", "PATH_ENTITY", "PATH_FORMAT", "PATH_VERSION", "Trial", "run_trial"]
 
 
 def run_trial(
@@ -183,16 +186,41 @@ def _summary_line(result: TrialResult) -> str:
     )
 
 
+INTERVAL_ENTITY = "/paper/interval"
+"""A trial recording's interval of every step (on the ``step`` timeline, written with
+:func:`~cocarry.app.telemetry.labels.log_step_labels`): 0 outside the task, k in 1..5 the
+interval ``INTERVAL_NAMES[k - 1]``, as ``metrics.json`` counts them (the
+:class:`~.player.PathPlayer`'s row labels)."""
+PATH_ENTITY = "/paper/path"
+"""A trial recording's static path header (JSON, :data:`PATH_FORMAT`): ``{"format", "version",
+"intervals": INTERVAL_NAMES, "outside": 0, "path": PathParams, "start_m": [x, y, z] [m],
+"plane_offset_m": [m], "subject", "seed", "population_seed"}``."""
+PATH_FORMAT = "cocarry-path"
+PATH_VERSION = 1
+
+
 class _Recorder:
     """``--record``: the trial's :class:`~cocarry.app.telemetry.run_recorder.RunRecorder`,
-    started at the first step (the session is built inside :func:`run_trial`)."""
+    started at the first step (the session is built inside :func:`run_trial`), with the path
+    header (:data:`PATH_ENTITY`) at the start and every row's interval (:data:`INTERVAL_ENTITY`)
+    once the trial is over (:meth:`log_intervals`: only the trial's result holds the labels)."""
 
-    def __init__(self, file: Path, path: PathParams, plane_offset_m: float) -> None:
-        from ..telemetry.params import TelemetryError  # ImportError: not available
+    def __init__(
+        self,
+        file: Path,
+        path: PathParams,
+        plane_offset_m: float,
+        subject: int,
+        seed: int,
+        population_seed: int,
+    ) -> None:
+        from ..telemetry import labels  # ImportError: not available
+        from ..telemetry.params import TelemetryError
         from ..telemetry.run_recorder import RunRecorder
 
-        self._recorder_cls, self._error_cls = RunRecorder, TelemetryError
+        self._recorder_cls, self._error_cls, self._labels = RunRecorder, TelemetryError, labels
         self.file, self.path, self.plane_offset_m = file, path, plane_offset_m
+        self.who = {"subject": subject, "seed": seed, "population_seed": population_seed}
         self.recorder: Any = None
 
     def __call__(self, session: Session) -> None:
@@ -204,7 +232,29 @@ class _Recorder:
                 self.recorder.start(self.file)
             except self._error_cls as error:
                 raise InputError(f"--record {str(self.file)!r}: {error}") from error
+            self._labels.log_json(self.recorder.telemetry, PATH_ENTITY, self._header(start))
         self.recorder.on_step()
+
+    def _header(self, start_m: np.ndarray) -> dict[str, Any]:
+        """The :data:`PATH_ENTITY` header of a path that starts at ``start_m`` [m], Shape (3,)."""
+        return {
+            "format": PATH_FORMAT,
+            "version": PATH_VERSION,
+            "intervals": list(INTERVAL_NAMES),
+            "outside": 0,
+            "path": params_to_json(self.path),
+            "start_m": [float(v) for v in start_m],
+            "plane_offset_m": float(self.plane_offset_m),
+            **self.who,
+        }
+
+    def log_intervals(self, result: TrialResult) -> None:
+        """Every row's interval label onto the file (call before :meth:`close`)."""
+        if self.recorder is not None and self.recorder.telemetry is not None:
+            steps = result.rows[:, COLUMN["step"]]
+            self._labels.log_step_labels(
+                self.recorder.telemetry, INTERVAL_ENTITY, steps, result.interval
+            )
 
     def close(self) -> None:
         if self.recorder is not None:
@@ -267,7 +317,14 @@ class Trial:
         recorder: _Recorder | None = None
         if self.record is not None:
             try:
-                recorder = _Recorder(Path(self.record), path, self._plane_offset_m())
+                recorder = _Recorder(
+                    Path(self.record),
+                    path,
+                    self._plane_offset_m(),
+                    self.subject,
+                    self.seed,
+                    self.population_seed,
+                )
             except ImportError as error:
                 print(f"cocarry trial: --record is not available ({error})", file=sys.stderr)
                 return 2
@@ -282,6 +339,8 @@ class Trial:
                 population_seed=self.population_seed,
                 on_step=recorder,
             )
+            if recorder is not None:
+                recorder.log_intervals(result)
         finally:
             if recorder is not None:
                 recorder.close()

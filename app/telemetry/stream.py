@@ -308,6 +308,14 @@ class Telemetry(LiveOutputs):
             self._flush_output(self._file)
             return self._close_file()
 
+    def send_to_recording(self, action: Callable[[RecordingStream], Any]) -> bool:
+        """``action(rec)`` on the recording's stream (:mod:`.labels`); False: no file open, or
+        the write failed (the file is then stopped and the fault reported)."""
+        with self._lock:
+            if self._file is not None:
+                self._guarded(self._file, action)
+            return self._file is not None
+
     def _close_file(self) -> Path | None:
         out, path, writer = self._file, self._file_path, self._writer
         self._file, self._file_path, self._writer, self._journal = None, None, None, None

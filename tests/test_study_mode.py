@@ -341,6 +341,28 @@ def _trials(directory: Path) -> list[dict[str, str]]:
 
 
 # ------------------------------------------------------------------------ the protocol
+def test_a_study_run_replays_per_interval(ui_run: UIRun, tmp_path: Path) -> None:
+    """A run's recording carries its intervals and journal: ``cocarry replay`` gives back the
+    run's own per-interval alpha and |F_H| (trials.csv), and alpha 0 under admittance."""
+    from cocarry.app.cli import main
+
+    row = next(r for r in _trials(ui_run.directory) if r["controller"] == "aci")
+    rrd = str(ui_run.directory / row["rrd"])
+    for controller in ("aci", "admittance"):
+        out = tmp_path / controller
+        assert main(["replay", rrd, "--controller", controller, "--out", str(out)]) == 0
+        metrics = json.loads((out / "metrics.json").read_text())
+        got = {i["name"]: i for i in metrics["intervals"]}
+        assert list(got) == list(INTERVAL_NAMES)
+        for n in INTERVAL_NAMES:
+            if controller == "aci":
+                assert got[n]["alpha_mean"] == pytest.approx(float(row[f"alpha_{n}"]), abs=1e-4)
+                force = float(row[f"force_{n}_n"])
+                assert got[n]["force_mean_n"] == pytest.approx(force, abs=1e-3)
+            else:
+                assert got[n]["alpha_mean"] == 0.0
+
+
 def test_scripted_participant_completes_a_2x1_protocol(ui_run: UIRun) -> None:
     rows = _trials(ui_run.directory)
     fam = [r for r in rows if r["phase"] == "familiarisation"]

@@ -39,7 +39,15 @@ from .player import PathPlayer
 from .subjects import make_subject
 from .virtual_human import HumanBehaviour
 
-__all__ = ["INTERVAL_ENTITY", "PATH_ENTITY", "PATH_FORMAT", "PATH_VERSION", "Trial", "run_trial"]
+__all__ = [
+    "INTERVAL_ENTITY",
+    "PATH_ENTITY",
+    "PATH_FORMAT",
+    "PATH_VERSION",
+    "Trial",
+    "path_header",
+    "run_trial",
+]
 
 
 def run_trial(
@@ -199,6 +207,30 @@ PATH_FORMAT = "cocarry-path"
 PATH_VERSION = 1
 
 
+def path_header(
+    path: PathParams,
+    start_m: np.ndarray,
+    plane_offset_m: float,
+    subject: int | None = None,
+    seed: int | None = None,
+    population_seed: int | None = None,
+) -> dict[str, Any]:
+    """The :data:`PATH_ENTITY` header of a recorded run of ``path`` from ``start_m`` [m],
+    Shape (3,) (a trial's, or a study run's with no virtual subject)."""
+    return {
+        "format": PATH_FORMAT,
+        "version": PATH_VERSION,
+        "intervals": list(INTERVAL_NAMES),
+        "outside": 0,
+        "path": params_to_json(path),
+        "start_m": [float(v) for v in start_m],
+        "plane_offset_m": float(plane_offset_m),
+        "subject": subject,
+        "seed": seed,
+        "population_seed": population_seed,
+    }
+
+
 class _Recorder:
     """``--record``: the trial's :class:`~cocarry.app.telemetry.run_recorder.RunRecorder`,
     started at the first step (the session is built inside :func:`run_trial`), with the path
@@ -237,16 +269,7 @@ class _Recorder:
 
     def _header(self, start_m: np.ndarray) -> dict[str, Any]:
         """The :data:`PATH_ENTITY` header of a path that starts at ``start_m`` [m], Shape (3,)."""
-        return {
-            "format": PATH_FORMAT,
-            "version": PATH_VERSION,
-            "intervals": list(INTERVAL_NAMES),
-            "outside": 0,
-            "path": params_to_json(self.path),
-            "start_m": [float(v) for v in start_m],
-            "plane_offset_m": float(self.plane_offset_m),
-            **self.who,
-        }
+        return path_header(self.path, start_m, self.plane_offset_m, **self.who)
 
     def log_intervals(self, result: TrialResult) -> None:
         """Every row's interval label onto the file (call before :meth:`close`)."""

@@ -27,6 +27,7 @@ import numpy as np
 from ..core import commands as cmd
 from ..core.snapshot import SessionLike, Snapshot
 from ..core.steplog import COLUMN
+from ..experiment.trial import INTERVAL_ENTITY, PATH_ENTITY, path_header
 from ..paper.path import MOVEMENT_NAMES, path_waypoints
 from .progress import PathProgress
 from .protocol import INTERVAL_TITLES, StudyModeParams, blind_text, validate_participant_id
@@ -79,6 +80,20 @@ class _Recorder:
 
     def pump(self, t_s: float) -> None:
         self.recorder.pump(t_s)
+
+    def label_run(self, rows: np.ndarray, labels: np.ndarray, header: dict[str, Any]) -> None:
+        """The run's path header and every row's interval onto the open file, so that
+        ``cocarry replay`` reports per interval (never fails the study)."""
+        from ..telemetry.labels import log_json, log_step_labels
+
+        telemetry = self.recorder.telemetry
+        if telemetry is None:
+            return
+        try:
+            log_json(telemetry, PATH_ENTITY, header)
+            log_step_labels(telemetry, INTERVAL_ENTITY, rows[:, _C["step"]], labels)
+        except Exception as error:
+            _LOG.warning("study: the run's interval labels were not recorded: %s", error)
 
     def stop(self) -> None:
         try:
@@ -477,7 +492,12 @@ class StudyMode:
         """The hand reached the last corner: write the run, wait for the next button."""
         st = self.current
         assert st is not None
-        self._write_trial(np.stack(self._rows), "")
+        rows = np.stack(self._rows)
+        self._write_trial(rows, "")
+        if self._recorder is not None and self._rrd is not None:
+            start = self._waypoints[0] if len(self._waypoints) else rows[0, _HAND]
+            header = path_header(self.params.scaled_path, start, 0.0)
+            self._recorder.label_run(rows, np.asarray(self._labels), header)
         self._stop_recording()
         self.state = "after_familiarisation" if st.phase == "familiarisation" else "after_trial"
 

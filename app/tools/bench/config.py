@@ -17,8 +17,11 @@ TARGETS = {
     "rtf_rope_n40": 4.0,
     "object_switch_ms": 200.0,
     "telemetry_ratio": 0.10,
+    "twin_cpu_cores": 1.5,
+    "twin_rtf": 0.95,
 }
-"""The issue's targets: ratios are upper bounds, real-time factors lower bounds."""
+"""The issues' targets: ratios and cores are upper bounds, real-time factors lower bounds
+(twin mode: both worlds in real time at 500 Hz, 1 client, rerun recording, <= 1.5 cores)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,7 +45,7 @@ class BenchConfig:
     telemetry_sim_s: float
     """Simulated time of each telemetry-cost run [s]."""
     interactive_s: float
-    """Wall time of the interactive demo run [s]; 0 skips it."""
+    """Wall time of each interactive demo run (one world, twin mode) [s]; 0 skips them."""
     segment_counts: tuple[int, ...] = (10, 20, 40)
     """Rope segment counts of the ``mj_step`` scan."""
     telemetry_repeats: int = 1

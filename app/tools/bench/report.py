@@ -98,6 +98,10 @@ def _targets(report: dict[str, Any], ratios: dict[str, dict[str, float]]) -> lis
     for mode, entry in report.get("telemetry", {}).get("modes", {}).items():
         if "ratio_to_control" in entry:
             add(f"telemetry.{mode}", entry["ratio_to_control"], TARGETS["telemetry_ratio"], True)
+    twin = report.get("interactive_twin", {})
+    if "cpu_cores" in twin:
+        add("interactive_twin.cpu_cores", twin["cpu_cores"], TARGETS["twin_cpu_cores"], True)
+        add("interactive_twin.rtf", twin["rtf"], TARGETS["twin_rtf"], False)
     return targets
 
 
@@ -180,7 +184,7 @@ def _per_step_table(report: dict[str, Any]) -> list[str]:
 
 def _section_lines(report: dict[str, Any]) -> list[str]:
     """One line each for the rope scan, the switches, the render, telemetry, the interactive
-    run, and the error of each failed section."""
+    runs, and the error of each failed section."""
     lines = []
     chain = report.get("chain", {})
     if chain and "error" not in chain:
@@ -214,15 +218,35 @@ def _section_lines(report: dict[str, Any]) -> list[str]:
             )
         else:
             lines.append(f"rerun telemetry ({mode}): {entry.get('error', '?')}")
-    inter = report.get("interactive", {})
-    if "rtf" in inter:
-        lines.append(
-            f"interactive demo (runner + 30 Hz render + 1 client + rerun recording): RTF "
-            f"{inter['rtf']:.2f}, render {inter['render_hz']:.1f} Hz, CPU "
-            f"{inter['cpu_cores']:.2f} cores, {inter['deadline_misses']} deadline misses"
-        )
-    for name in ("chain", "rtf", "switch", "render", "telemetry", "interactive"):
+    lines += _interactive_lines(report)
+    sections = ("chain", "rtf", "switch", "render", "telemetry", "interactive", "interactive_twin")
+    for name in sections:
         entry = report.get(name)
         if isinstance(entry, dict) and "error" in entry:
             lines.append(f"{name}: {entry['error']}")
+    return lines
+
+
+def _interactive_lines(report: dict[str, Any]) -> list[str]:
+    """The interactive runs: one world, then twin mode (both worlds stepped and recorded)."""
+    lines = []
+    for key, what in (
+        ("interactive", "interactive demo (runner + 30 Hz render + 1 client + rerun recording)"),
+        ("interactive_twin", "interactive demo, twin mode (both worlds stepped and recorded)"),
+    ):
+        entry = report.get(key, {})
+        if "rtf" not in entry:
+            continue
+        twin = ""
+        if "twin_steps" in entry:
+            twin = (
+                f", twin {entry['twin']} stepped {entry['twin_steps']} of "
+                f"{entry['steps']} steps ({entry['twin_errors']} errors)"
+            )
+        lines.append(
+            f"{what}: RTF {entry['rtf']:.2f}, control {entry['control_rate_hz']:.0f} Hz, "
+            f"render {entry['render_hz']:.1f} Hz, CPU {entry['cpu_cores']:.2f} cores "
+            f"(file writer {entry['writer_cpu_cores']:.2f}), "
+            f"{entry['deadline_misses']} deadline misses{twin}"
+        )
     return lines

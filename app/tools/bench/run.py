@@ -14,7 +14,7 @@ from ...core import commands as cmd
 from ...core.session import Session
 from .config import SCHEMA_VERSION, BenchConfig
 from .control import bench_preset
-from .interactive import bench_interactive
+from .interactive import bench_interactive, bench_interactive_twin
 from .motion import new_session
 from .physics import bench_chain, bench_switches, real_time_factor, rope
 from .render import bench_render
@@ -59,8 +59,13 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
       closing the outputs, all threads), ``sim_s``, ``n``; the record-only entry's keys also
       at the top level; the rates and periods used (``scalar_rate_hz``, ``pose_rate_hz``,
       ``live_period_s``, ``live_3d_period_s``, ``file_period_s``).
-    * ``interactive`` (full run only): ``rtf``, ``render_hz``, ``cpu_cores``,
-      ``deadline_misses``, ``wall_s``.
+    * ``interactive`` (full run only): the demo in one world: ``rtf``, ``control_rate_hz``,
+      ``render_hz``, ``cpu_cores`` (this process and the recording's file writer child),
+      ``writer_cpu_cores``, ``deadline_misses``, ``steps``, ``wall_s``
+      (:func:`~.interactive.run_demo`).
+    * ``interactive_twin`` (full run only): the same in twin mode (leader ACI, twin
+      admittance, both recorded), plus ``twin``, ``twin_steps`` (== ``steps``) and
+      ``twin_errors``.
     * ``ratios``: ``full_over_physics_qp``, ``full_over_peer``, ``full_over_peer_plain``,
       each per preset (medians of the same run).
     * ``breakdown.<preset>``: medians ``physics_us``, ``whole_body_us`` (QP included),
@@ -92,6 +97,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
     if cfg.interactive_s > 0:
         say("interactive demo")
         _section(report, "interactive", lambda: bench_interactive(cfg))
+        say("interactive demo, twin mode")
+        _section(report, "interactive_twin", lambda: bench_interactive_twin(cfg))
     add_ratios_and_targets(report)
     report["meta"]["machine"]["load_avg_after"] = list(os.getloadavg())
     report["meta"]["wall_s"] = round(time.perf_counter() - t_start, 2)

@@ -7,9 +7,10 @@ may carry another object, i.e. another model) and writes the same entity tree un
 :data:`TWIN_ROOT`: ``/twin/aci/alpha``, ``/twin/aci/f_h``, ``/twin/mj/robot``, ... The
 session keeps the root ``/`` (every existing path unchanged).
 
-Steps: the twin counts its own control steps (it was built later); its rows and frames are put
-on the session's step numbers (:class:`StepAlignment`), so both worlds share the ``step`` and
-``sim_time`` timelines and their plots overlay sample by sample.
+Steps: a twin stepped by a :class:`~cocarry.app.core.twin.TwinPair` numbers its steps like the
+leader; any other twin may count its own, so its rows and frames are put on the session's step
+numbers (:class:`StepAlignment`: an offset of 0 for a pair's twin), and both worlds share the
+``step`` and ``sim_time`` timelines and their plots overlay sample by sample.
 """
 
 from __future__ import annotations

@@ -237,7 +237,9 @@ class CommandJournal:
 
     Args:
         capacity: Entries kept for :meth:`since` readers (older ones are dropped; a reader
-            that fell behind learns how many it missed).
+            that fell behind learns how many it missed). The recording drains it every
+            ``file_period_s`` (2 s); 1024 entries hold 20 s of 50 Hz gizmo updates, and a full
+            ring (at most twice that, ≈ 0.8 MB) is what a demo keeps for it.
         max_run_entries: Entries kept since the origin (40 bytes per hand target); a longer
             run without a reset is marked incomplete (:attr:`complete`): it can no longer be
             re-created from its origin.
@@ -246,7 +248,7 @@ class CommandJournal:
     called from any thread.
     """
 
-    def __init__(self, capacity: int = 1 << 12, max_run_entries: int = 1_000_000) -> None:
+    def __init__(self, capacity: int = 1 << 10, max_run_entries: int = 1_000_000) -> None:
         self.count = 0
         """Entries added so far (the sequence number of the next one)."""
         self._capacity = capacity

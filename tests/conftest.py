@@ -17,6 +17,7 @@ with :func:`cocarry.app.tools.wsclient.wait_until`, never with a fixed sleep.
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import signal
 from collections.abc import Callable, Iterator
@@ -54,6 +55,23 @@ FAST_TARE_AVERAGE_S = 0.2
 
 
 # ------------------------------------------------------------------------ helpers
+def red_arrow_column(png: bytes) -> int | None:
+    """Column of the gizmo's red (x) arrow on a canvas screenshot's centre row, right of the
+    centre (None: not found); the browser tests find the arrow there to drag it."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    cy, cx = h // 2, w // 2
+    r, g = img[..., 0], img[..., 1]
+    red = (r > 170) & (g < 100) & (r - g > 100)
+    band = red[cy - 8 : cy + 9, cx + 5 : cx + w // 3]
+    cols = np.nonzero(band.any(axis=0))[0]
+    if cols.size < 10:
+        return None
+    return int(np.median(cols)) + cx + 5
+
+
 def new_notices(session: Session, count_before: int) -> list[str]:
     """Messages added since ``notice_count`` was ``count_before`` (all kept ones if more)."""
     snap = session.latest()

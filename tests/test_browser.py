@@ -8,7 +8,6 @@ failure. Never ``playwright install``: the browser is the system's ``/usr/bin/ch
 
 from __future__ import annotations
 
-import io
 import itertools
 import time
 from collections.abc import Callable, Iterator
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import red_arrow_column
 
 from cocarry.app.tools.screenshot import launch_chromium, scene_canvas_png, wait_for_render
 from cocarry.app.tools.wsclient import wait_until
@@ -123,22 +123,6 @@ def test_selecting_rope_reaches_the_session(browser: Browser) -> None:
     assert browser.demo.ui.object_dropdown.value == "rope"
 
 
-def _red_arrow_column(png: bytes) -> int | None:
-    """Column of the gizmo's red (x) arrow on the canvas's centre row, right of centre."""
-    from PIL import Image
-
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    h, w, _ = img.shape
-    cy, cx = h // 2, w // 2
-    r, g = img[..., 0], img[..., 1]
-    red = (r > 170) & (g < 100) & (r - g > 100)
-    band = red[cy - 8 : cy + 9, cx + 5 : cx + w // 3]
-    cols = np.nonzero(band.any(axis=0))[0]
-    if cols.size < 10:
-        return None
-    return int(np.median(cols)) + cx + 5
-
-
 def test_dragging_the_gizmo_moves_the_hand_target(browser: Browser) -> None:
     """Point the camera from the server so the gizmo sits at the canvas centre with its x
     arrow pointing right, find that arrow on a screenshot, drag it right with the mouse."""
@@ -160,7 +144,7 @@ def test_dragging_the_gizmo_moves_the_hand_target(browser: Browser) -> None:
     found: list[int] = []
 
     def arrow_drawn() -> bool:  # the reported camera may be drawn a frame or more later
-        column = _red_arrow_column(scene_canvas_png(page))
+        column = red_arrow_column(scene_canvas_png(page))
         if column is not None:
             found.append(column)
         return column is not None

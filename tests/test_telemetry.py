@@ -566,18 +566,24 @@ def test_signal_handler_chains_to_the_previous_one(tmp_path: Path, fast_params: 
     assert _events(_read(path))[-1] == "recording stopped"
 
 
-def _blueprint_entities(path: Path) -> list[str]:
-    """Entity paths of the blueprint chunks in an .rrd, as rerun's own ``rrd print`` reads it."""
+def _rrd_print(path: Path) -> str:
+    """What rerun's own ``rerun rrd print`` says of an .rrd."""
     rerun = Path(sys.executable).parent / "rerun"
     assert rerun.exists(), f"rerun CLI missing at {rerun}"
     out = subprocess.run(
         [str(rerun), "rrd", "print", str(path)],
         capture_output=True, text=True, timeout=60, check=True,
     )  # fmt: skip
-    assert "make_default: true" in out.stdout, "no default-blueprint activation in the file"
+    return out.stdout
+
+
+def _blueprint_entities(path: Path) -> list[str]:
+    """Entity paths of the blueprint chunks in an .rrd, as rerun's own ``rrd print`` reads it."""
+    text = _rrd_print(path)
+    assert "make_default: true" in text, "no default-blueprint activation in the file"
     return sorted(
         line.split(" - ")[1].strip()
-        for line in out.stdout.splitlines()
+        for line in text.splitlines()
         if line.startswith("Chunk(") and "Blueprint:" in line
     )
 
@@ -605,12 +611,7 @@ def test_every_rotated_recording_carries_the_whole_blueprint(
 
 def _recording_ids(path: Path) -> set[str]:
     """The recording ids (not blueprint ids) in an .rrd, as rerun's own ``rrd print`` reads it."""
-    rerun = Path(sys.executable).parent / "rerun"
-    out = subprocess.run(
-        [str(rerun), "rrd", "print", str(path)],
-        capture_output=True, text=True, timeout=60, check=True,
-    )  # fmt: skip
-    return set(re.findall(r'StoreId\(\s*Recording,\s*"[^"]*",\s*"([^"]+)"', out.stdout))
+    return set(re.findall(r'StoreId\(\s*Recording,\s*"[^"]*",\s*"([^"]+)"', _rrd_print(path)))
 
 
 def test_rotated_recordings_are_parts_of_one_recording(

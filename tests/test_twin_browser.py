@@ -9,7 +9,6 @@ as viser's wire format (:mod:`cocarry.app.tools.wsclient` explains it).
 
 from __future__ import annotations
 
-import io
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -19,6 +18,7 @@ import msgspec
 import numpy as np
 import pytest
 import zstandard
+from conftest import red_arrow_column
 
 from cocarry.app.core.params import SessionParams
 from cocarry.app.core.twin import TwinSpec
@@ -107,22 +107,6 @@ def twin_page(chromium: str) -> Iterator[TwinPage]:
         demo.stop()
 
 
-def _red_arrow_column(png: bytes) -> int | None:
-    """Column of the gizmo's red (x) arrow on the canvas's centre row, right of centre."""
-    from PIL import Image
-
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    h, w, _ = img.shape
-    cy, cx = h // 2, w // 2
-    r, g = img[..., 0], img[..., 1]
-    red = (r > 170) & (g < 100) & (r - g > 100)
-    band = red[cy - 8 : cy + 9, cx + 5 : cx + w // 3]
-    cols = np.nonzero(band.any(axis=0))[0]
-    if cols.size < 10:
-        return None
-    return int(np.median(cols)) + cx + 5
-
-
 def _drag_gizmo_right(tp: TwinPage, pixels: int = 100) -> None:
     """Point every client's camera at the gizmo from -y (its x arrow pointing right), find
     that arrow on a screenshot and drag it right with the mouse (as tests/test_browser.py)."""
@@ -145,7 +129,7 @@ def _drag_gizmo_right(tp: TwinPage, pixels: int = 100) -> None:
     found: list[int] = []
 
     def arrow_drawn() -> bool:
-        column = _red_arrow_column(scene_canvas_png(page))
+        column = red_arrow_column(scene_canvas_png(page))
         if column is not None:
             found.append(column)
         return column is not None

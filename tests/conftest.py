@@ -55,6 +55,30 @@ FAST_TARE_AVERAGE_S = 0.2
 
 
 # ------------------------------------------------------------------------ helpers
+def drive_paper_path(
+    session: Session,
+    seconds: float,
+    t0_s: float = 0.0,
+    on_step: Callable[[], None] | None = None,
+    step: Callable[[], None] | None = None,
+) -> None:
+    """The paper's path (down-up first) from ``t0_s`` [s] as ``session``'s hand target, sent
+    every 10 steps, for ``seconds`` [s]; ``step`` steps (default ``session.step``: a twin pair
+    passes its own), ``on_step`` runs after each (e.g. ``telemetry.on_step``)."""
+    from cocarry.app.core import commands as cmd
+    from cocarry.app.paper.timing import paper_path_target
+
+    p0 = session.world.human_target_home
+    dt = session.control_dt_s
+    advance = session.step if step is None else step
+    for k in range(round(seconds / dt)):
+        if k % 10 == 0:
+            session.submit(cmd.SetHandTarget.of(paper_path_target(p0, t0_s + k * dt)))
+        advance()
+        if on_step is not None:
+            on_step()
+
+
 def red_arrow_column(png: bytes) -> int | None:
     """Column of the gizmo's red (x) arrow on a canvas screenshot's centre row, right of the
     centre (None: not found); the browser tests find the arrow there to drag it."""

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 import rerun as rr
-from conftest import FastParams
+from conftest import FastParams, drive_paper_path
 from rerun.chunk import RrdReader
 
 from cocarry.app.core import commands as cmd
@@ -43,7 +43,6 @@ from cocarry.app.experiment.replay import (
 from cocarry.app.experiment.replay_command import load_path, load_plan
 from cocarry.app.experiment.trial import INTERVAL_ENTITY, PATH_ENTITY, Trial
 from cocarry.app.paper.path import INTERVAL_NAMES, min_jerk
-from cocarry.app.paper.timing import paper_path_target
 from cocarry.app.telemetry import blueprint as bp
 from cocarry.app.telemetry.labels import label_runs, labels_at, log_json, log_step_labels
 from cocarry.app.telemetry.params import TelemetryParams
@@ -93,14 +92,7 @@ class _Journal:
 
 def _path_drive(session: Session, seconds: float, t0_s: float, on_step: Any = None) -> None:
     """The paper's path (down-up first) as the hand target every 10 steps from ``t0_s``."""
-    p0 = session.world.human_target_home
-    dt = session.control_dt_s
-    for k in range(round(seconds / dt)):
-        if k % 10 == 0:
-            session.submit(cmd.SetHandTarget.of(paper_path_target(p0, t0_s + k * dt)))
-        session.step()
-        if on_step is not None:
-            on_step()
+    drive_paper_path(session, seconds, t0_s, on_step=None if on_step is None else lambda: on_step())
 
 
 def _drag(session: Session, direction: tuple[float, float, float], length_m: float) -> None:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pytest
-from conftest import FastParams
+from conftest import FastParams, drive_paper_path
 from rerun.chunk import RrdReader
 
 from cocarry.app.core import commands as cmd
@@ -44,13 +44,7 @@ TRACK = np.array([[2.05, 0.0, 1.0], [2.05, 0.0, 0.7], [2.05, 0.0, 1.0], [3.05, 0
 
 def _drive(session: Session, tel: Telemetry, seconds: float, t0_s: float = 0.0) -> None:
     """The paper's path (down-up first) as the human's hand target, telemetry headless."""
-    p0 = session.world.human_target_home
-    dt = session.control_dt_s
-    for k in range(round(seconds / dt)):
-        if k % 10 == 0:
-            session.submit(cmd.SetHandTarget.of(paper_path_target(p0, t0_s + k * dt)))
-        session.step()
-        tel.on_step()
+    drive_paper_path(session, seconds, t0_s, on_step=tel.on_step)
 
 
 def _read(path: Path) -> dict[str, list[Any]]:

@@ -8,14 +8,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import FastParams
+from conftest import FastParams, drive_paper_path
 from rerun.chunk import RrdReader
 
-from cocarry.app.core import commands as cmd
 from cocarry.app.core.session import Session
 from cocarry.app.core.steplog import COLUMN
 from cocarry.app.core.twin import TwinPair, TwinSpec
-from cocarry.app.paper.timing import paper_path_target
 from cocarry.app.telemetry import blueprint as bp
 from cocarry.app.telemetry.params import TelemetryParams
 from cocarry.app.telemetry.stream import Telemetry
@@ -32,14 +30,7 @@ TRACK = np.array([[2.05, 0.0, 1.0], [2.05, 0.0, 0.7], [2.05, 0.0, 1.0]])
 
 def _drive(pair: TwinPair, tel: Telemetry, seconds: float, t0_s: float) -> None:
     """The paper's path as the leader's hand target; telemetry after every pair step."""
-    leader = pair.leader
-    p0 = leader.world.human_target_home
-    dt = leader.control_dt_s
-    for k in range(round(seconds / dt)):
-        if k % 10 == 0:
-            leader.submit(cmd.SetHandTarget.of(paper_path_target(p0, t0_s + k * dt)))
-        pair.step()
-        tel.on_step()
+    drive_paper_path(pair.leader, seconds, t0_s, on_step=tel.on_step, step=pair.step)
 
 
 def _read(path: Path) -> dict[str, list[Any]]:

@@ -163,12 +163,14 @@ class Demo:
 
 
 def _commands() -> dict[str, Any]:
-    """The subcommands by name (imported here, so ``cocarry demo`` loads only what it needs
-    before parsing)."""
-    from .experiment.batch import Study
+    """The subcommands by name. Each is a frozen dataclass in a light module (its flags and
+    their checks); its ``run`` imports the work behind it (the session and its QP, viser,
+    rerun, scipy) only when it runs, so parsing and ``--help`` load none of that
+    (``tests/test_cli_imports.py``)."""
+    from .experiment.batch_command import Study
     from .experiment.replay_command import Replay
-    from .experiment.trial import Trial
-    from .study.report import StudyReport
+    from .experiment.trial_command import Trial
+    from .study.report_command import StudyReport
     from .tools.bench.command import Bench
     from .tools.soak.command import Soak
 

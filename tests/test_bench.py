@@ -32,6 +32,7 @@ TINY = BenchConfig(
     render_frames=2,
     telemetry_sim_s=0.02,
     interactive_s=0.0,
+    startup_repeats=1,
 )
 
 
@@ -49,8 +50,15 @@ def _is_stats(entry: object, n: int | None = None) -> bool:
 
 def test_every_section_is_present_and_well_formed(report: dict) -> None:
     assert report["schema"] == SCHEMA_VERSION
-    for name in ("presets", "chain", "rtf", "switch", "render", "telemetry"):
+    for name in ("startup", "presets", "chain", "rtf", "switch", "render", "telemetry"):
         assert "error" not in report[name], (name, report[name])
+    start = report["startup"]
+    assert start["n"] == TINY.startup_repeats
+    assert {len(v) for v in start["samples"].values()} == {TINY.startup_repeats}
+    assert start["cli_help_s"] > 0.0 and start["trial_help_s"] > 0.0 and start["bare_import_s"] > 0
+    assert start["cli_help_over_bare_import"] == pytest.approx(
+        start["cli_help_s"] / start["bare_import_s"]
+    )
     assert "interactive" not in report and "interactive_twin" not in report  # skipped at 0 s
     keys = ("full", "mj_step", "qp", "whole_body", "aci", "wrench", "peer", "peer_plain")
     keys += ("mj_step_in_peer",)
@@ -95,6 +103,7 @@ def test_ratios_and_targets_follow_from_the_medians(report: dict) -> None:
     assert {f"full_over_physics_qp.{p}" for p in PRESET_NAMES} <= names
     assert {"rtf.rigid", "rtf.partial", "rtf.rope_n40", "switch.object_preset_max_ms"} <= names
     assert {f"telemetry.{mode}" for mode in TELEMETRY_MODES} <= names
+    assert "startup.cli_help_over_bare_import" in names
     for t in report["targets"]:
         passed = t["value"] <= t["limit"] if t["kind"] == "max" else t["value"] >= t["limit"]
         assert t["ok"] == passed
@@ -106,7 +115,7 @@ def test_report_is_json_and_the_table_names_every_row(report: dict, tmp_path: Pa
     assert json.loads(path.read_text())["presets"].keys() == report["presets"].keys()
     table = format_report(report)
     labels = "mj_step|bare QP|whole-body|ACI update|full cycle|peer: mink|headless RTF|switch"
-    labels += "|viser render|rerun telemetry|targets:"
+    labels += "|viser render|rerun telemetry|start-up [s]|targets:"
     for label in labels.split("|"):
         assert label in table, label
 

@@ -22,7 +22,7 @@ from cocarry.app.experiment.files import (
 )
 from cocarry.app.experiment.player import PathPlayer
 from cocarry.app.experiment.subjects import make_subject
-from cocarry.app.experiment.trial import Trial
+from cocarry.app.experiment.trial_command import Trial
 from cocarry.app.experiment.virtual_human import HumanBehaviour, VirtualHuman
 from cocarry.app.paper.metrics import (
     INTERVAL_KEYS,

@@ -40,8 +40,9 @@ from cocarry.app.experiment.replay import (
     replay,
     replay_metrics,
 )
-from cocarry.app.experiment.replay_command import load_path, load_plan
-from cocarry.app.experiment.trial import INTERVAL_ENTITY, PATH_ENTITY, Trial
+from cocarry.app.experiment.replay_recordings import load_path, load_plan
+from cocarry.app.experiment.trial import INTERVAL_ENTITY, PATH_ENTITY
+from cocarry.app.experiment.trial_command import Trial
 from cocarry.app.paper.path import INTERVAL_NAMES, min_jerk
 from cocarry.app.telemetry import blueprint as bp
 from cocarry.app.telemetry.labels import label_runs, labels_at, log_json, log_step_labels

@@ -15,13 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cocarry.app.experiment.batch import (
-    BATCH_TRIAL_COLUMNS,
-    PACKAGE_FOLDERS,
-    Study,
-    copy_package,
-    trial_seeds,
-)
+from cocarry.app.experiment.batch import BATCH_TRIAL_COLUMNS, PACKAGE_FOLDERS, copy_package
+from cocarry.app.experiment.batch_command import Study
+from cocarry.app.experiment.batch_plan import trial_seeds
 from cocarry.app.experiment.stats import METRICS, sign_test, summarize
 from cocarry.app.experiment.virtual_human import HumanBehaviour
 from cocarry.app.paper.path import INTERVAL_NAMES

@@ -46,7 +46,7 @@ from cocarry.app.study.questionnaire import (
     QuestionnaireError,
     parse_questionnaire,
 )
-from cocarry.app.study.report import StudyReport
+from cocarry.app.study.report_command import StudyReport
 from cocarry.app.study.rows import (
     QUESTIONNAIRE_COLUMNS,
     STUDY_TRIAL_COLUMNS,

@@ -14,10 +14,10 @@ from cocarry.controllers.whole_body import (
     PlainMinkWholeBody,
     PoseVelocityTask,
     WholeBodyController,
-    WholeBodyParams,
     damping_factor,
     inverse_right_jacobian_so3,
 )
+from cocarry.controllers.whole_body_params import WholeBodyParams
 from cocarry.scenes.robot import ROBOT_SCENE_XML, ArmServo, home_qpos, load_robot_model
 
 DT = 0.002

@@ -11,7 +11,7 @@ import tyro
 
 from ...controllers.aci import CONTROLLER_NAMES, ControllerParams
 from ...controllers.safety import SafetyParams
-from ...controllers.whole_body import WholeBodyParams
+from ...controllers.whole_body_params import WholeBodyParams
 from ...controllers.wrench import WrenchParams
 from ...scenes.human import HumanArmParams
 from ...scenes.mocap import MocapParams

@@ -20,13 +20,15 @@ import dataclasses
 import logging
 import math
 import threading
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from ...controllers.aci import CONTROLLER_NAMES
 from ...scenes.objects import PRESET_NAMES
 from . import commands as cmd
 from .params import SessionParams
-from .session import Session
+
+if TYPE_CHECKING:  # built in TwinSpec.build only: the spec (a CLI flag) needs no session
+    from .session import Session
 
 __all__ = ["TwinKind", "TwinPair", "TwinSpec"]
 
@@ -106,6 +108,8 @@ class TwinSpec:
 
     def build(self, leader: SessionParams) -> Session:
         """A new twin session (settled and tared; the deformability applied)."""
+        from .session import Session
+
         twin = Session(self.session_params(leader))
         if self.kind == "deformability":
             twin.submit(cmd.SetDeformability(float(self.value)))

@@ -1,5 +1,6 @@
 """One headless trial of the paper's experiment (sec. IV-V): a fresh session, a virtual human,
-the metrics; and the ``cocarry trial`` command that writes its files.
+the metrics; the path header of a trial's recording and the recorder of ``cocarry trial
+--record`` (the command's flags: :mod:`.trial_command`).
 
 :func:`run_trial` steps a :class:`~cocarry.app.core.session.Session` with a
 :class:`~.player.PathPlayer` (pre-roll, the task, a post-roll) and computes the metrics of
@@ -11,30 +12,21 @@ doing the same thing. docs/experiment.md describes the model.
 from __future__ import annotations
 
 import dataclasses
-import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
-import tyro
 
-from ..core.inputs import (
-    InputError,
-    check_output_dir,
-    check_output_file,
-    prepare_output_dir,
-    prepare_output_file,
-)
+from ..core.inputs import InputError
 from ..core.journal import params_to_json
 from ..core.params import SessionParams, check_controller, check_object
 from ..core.session import Session
 from ..core.steplog import COLUMN
 from ..paper.metrics import step_rows_metrics, step_rows_moving_alpha
 from ..paper.path import INTERVAL_NAMES, PathParams, path_waypoints
-from .files import TrialResult, write_trial
+from .files import TrialResult
 from .player import PathPlayer
 from .subjects import make_subject
 from .virtual_human import HumanBehaviour
@@ -44,7 +36,7 @@ __all__ = [
     "PATH_ENTITY",
     "PATH_FORMAT",
     "PATH_VERSION",
-    "Trial",
+    "TrialRecorder",
     "path_header",
     "run_trial",
 ]
@@ -180,20 +172,6 @@ def _controller_params(session: Session) -> dict[str, Any]:
     }
 
 
-def _summary_line(result: TrialResult) -> str:
-    """The one line ``cocarry trial`` prints: metrics per trial and per interval, diagnostics."""
-    m = result.metrics
-    alphas = " ".join(f"{iv['alpha_mean']:.2f}" for iv in m["intervals"])
-    forces = " ".join(f"{iv['force_mean_n']:.1f}" for iv in m["intervals"])
-    return (
-        f"{m['object']}/{m['controller']} subject {m['subject']} seed {m['seed']}: "
-        f"t_c {m['completion_time_s']:.1f} s, D_AM {m['alignment_m']:.3f} m, "
-        f"effort {m['effort_proxy_n']:.1f} N, alpha [{alphas}], |F_H| [{forces}] N, "
-        f"realignments {result.extras['realignments']} "
-        f"(timeouts {result.extras['align_timeouts']}), wall {result.extras['wall_s']:.1f} s"
-    )
-
-
 INTERVAL_ENTITY = "/paper/interval"
 """A trial recording's interval of every step (on the ``step`` timeline, written with
 :func:`~cocarry.app.telemetry.labels.log_step_labels`): 0 outside the task, k in 1..5 the
@@ -231,7 +209,7 @@ def path_header(
     }
 
 
-class _Recorder:
+class TrialRecorder:
     """``--record``: the trial's :class:`~cocarry.app.telemetry.run_recorder.RunRecorder`,
     started at the first step (the session is built inside :func:`run_trial`), with the path
     header (:data:`PATH_ENTITY`) at the start and every row's interval (:data:`INTERVAL_ENTITY`)
@@ -282,98 +260,3 @@ class _Recorder:
     def close(self) -> None:
         if self.recorder is not None:
             self.recorder.stop()
-
-
-@dataclasses.dataclass(frozen=True)
-class Trial:
-    """Run one headless trial of the paper's experiment with a virtual human.
-
-    Writes ``OUT/metrics.json``, ``OUT/timeseries.csv`` and ``OUT/human.csv``.
-    """
-
-    object: Annotated[str, tyro.conf.arg(metavar="{rigid,partial,rope}")] = "partial"
-    """Carried object preset."""
-    controller: Annotated[str, tyro.conf.arg(metavar="{aci,admittance}")] = "aci"
-    """Collaborative controller."""
-    subject: int = 1
-    """Virtual subject id (>= 1)."""
-    seed: int = 0
-    """Trial seed (the repetition)."""
-    out: Path = Path("trial")
-    """Output folder."""
-    record: Path | None = None
-    """Also record the trial to this rerun ``.rrd`` file."""
-    scale: float = 1.0
-    """Scale of the path (depth, side, band); < 1 for a quick trial."""
-    population_seed: int = 0
-    """Seed of the subject population."""
-    path: PathParams = dataclasses.field(default_factory=PathParams)
-    behaviour: HumanBehaviour = dataclasses.field(default_factory=HumanBehaviour)
-
-    def __post_init__(self) -> None:
-        check_object(self.object)
-        check_controller(self.controller)
-        if self.subject < 1:
-            raise ValueError(f"--subject must be >= 1, got {self.subject}")
-        for flag, value in (("--seed", self.seed), ("--population-seed", self.population_seed)):
-            if value < 0:
-                raise ValueError(f"{flag} must be >= 0, got {value}")
-        if not (math.isfinite(self.scale) and 0 < self.scale <= 3):
-            raise ValueError(f"--scale must be in (0, 3], got {self.scale}")
-        check_output_dir(self.out, "--out")
-        if self.record is not None:
-            check_output_file(self.record, "--record", suffix=".rrd")
-
-    def _plane_offset_m(self) -> float:
-        return make_subject(self.subject, self.population_seed).for_trial(self.seed).plane_offset_m
-
-    def run(self) -> int:
-        """Run, write the files, print a summary line; returns the exit status.
-
-        Raises:
-            InputError: ``out`` or ``record`` cannot be written (checked before the trial).
-        """
-        if self.record is not None:
-            prepare_output_file(self.record, "--record")
-        prepare_output_dir(self.out, "--out")
-        path = self.path.scaled(self.scale)
-        recorder: _Recorder | None = None
-        if self.record is not None:
-            try:
-                recorder = _Recorder(
-                    Path(self.record),
-                    path,
-                    self._plane_offset_m(),
-                    self.subject,
-                    self.seed,
-                    self.population_seed,
-                )
-            except ImportError as error:
-                print(f"cocarry trial: --record is not available ({error})", file=sys.stderr)
-                return 2
-        try:
-            result = run_trial(
-                self.object,
-                self.controller,
-                self.subject,
-                self.seed,
-                path=path,
-                behaviour=self.behaviour,
-                population_seed=self.population_seed,
-                on_step=recorder,
-            )
-            if recorder is not None:
-                recorder.log_intervals(result)
-        finally:
-            if recorder is not None:
-                recorder.close()
-        write_trial(result, self.out)
-        print(_summary_line(result), file=sys.stderr)
-        if result.extras["resets"] or not result.extras["finished"]:
-            print(
-                f"cocarry trial: warning: {result.extras['resets']} session reset(s), "
-                f"finished={result.extras['finished']}",
-                file=sys.stderr,
-            )
-            return 1
-        return 0

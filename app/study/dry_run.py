@@ -26,7 +26,7 @@ from ..paper.path import paper_path
 from .mode import StudyMode
 from .protocol import StudyModeParams
 from .questionnaire import LIKERT_STATEMENTS, TLX_KEYS, TLX_PAIRS, TLX_STEP
-from .report import StudyReport
+from .report_command import StudyReport
 from .rows import STUDY_TRIAL_COLUMNS, read_rows
 from .schedule import ScheduledTrial, participant_rng
 

@@ -1,4 +1,5 @@
-"""The study's report: ``cocarry study-report DIR`` turns the files into tables and figures.
+"""The study's report: ``cocarry study-report DIR`` (:mod:`.report_command`) turns the files
+into tables and figures (:func:`write_study_report`).
 
 The trials are summarised like ``cocarry study`` (each participant one subject; means ± SE over
 participants and sign tests on per-participant means,
@@ -10,7 +11,6 @@ item) add a section and ``fig7_questionnaires.png`` (the paper's Fig. 7).
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import os
 import sys
@@ -19,10 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tyro
 
 from ...controllers.aci import CONTROLLER_NAMES
-from ..core.inputs import check_input_dir, check_output_dir, prepare_output_dir
+from ..core.inputs import prepare_output_dir
 from ..core.jsonfile import write_json
 from ..experiment.report import summary_markdown, write_figures
 from ..experiment.stats import sign_test, significance_stars, summarize
@@ -36,7 +35,7 @@ from .rows import (
     read_rows,
 )
 
-__all__ = ["StudyReport", "study_summary"]
+__all__ = ["study_summary", "write_study_report"]
 
 
 def _float(text: str) -> float:
@@ -218,58 +217,45 @@ def _questionnaire_figure(summary: dict[str, Any], out: Path) -> Path:
     return path
 
 
-@dataclasses.dataclass(frozen=True)
-class StudyReport:
-    """Summarise a study directory (``cocarry demo --study DIR``) like ``cocarry study``.
+def write_study_report(directory: Path, out: Path | None = None) -> int:
+    """Write the report of the study ``directory`` into ``out`` (None: the directory) and
+    print its tables: ``summary.json``, ``summary.md``, ``fig5_<object>.png``,
+    ``fig6_<object>.png`` and ``fig7_questionnaires.png``.
 
-    Writes ``summary.json``, ``summary.md``, ``fig5_<object>.png``, ``fig6_<object>.png`` and
-    ``fig7_questionnaires.png`` into ``out`` (default: the study directory).
+    Returns:
+        The exit status: 0, 1 without a valid trial, 2 when the directory is not a study
+        directory or its files cannot be read (one line on stderr).
+
+    Raises:
+        InputError: ``out`` cannot be written.
     """
-
-    directory: tyro.conf.Positional[Path]
-    """The study directory (holds trials.csv and questionnaires.csv)."""
-    out: Path | None = None
-    """Where to write the report; None: the study directory."""
-
-    def __post_init__(self) -> None:
-        check_input_dir(self.directory, "DIRECTORY")
-        check_output_dir(self.directory if self.out is None else self.out, "--out")
-
-    def run(self) -> int:
-        """Write the report and print the tables; exit status 0, 1 without a valid trial,
-        2 when the directory is not a study directory or its files cannot be read.
-
-        Raises:
-            InputError: ``out`` cannot be written.
-        """
-        try:
-            summary = study_summary(self.directory)
-        except StudyFileError as error:
-            print(f"cocarry study-report: {error}", file=sys.stderr)
-            return 2
-        except (UnicodeDecodeError, csv.Error) as error:  # e.g. a binary file named trials.csv
-            print(
-                f"cocarry study-report: the files in {str(self.directory)!r} are not CSV text "
-                f"({error})",
-                file=sys.stderr,
-            )
-            return 2
-        out = prepare_output_dir(self.directory if self.out is None else self.out, "--out")
-        write_json(out / "summary.json", summary)
-        names = ", ".join(f"{k} = {p}" for k, p in enumerate(summary["participants"], start=1))
-        text = (
-            "# Study report\n\n"
-            f"Participants (subject numbers): {names or 'none'}.\n\n"
-            + summary_markdown(summary)
-            + "\n"
-            + _questionnaire_markdown(summary)
+    try:
+        summary = study_summary(directory)
+    except StudyFileError as error:
+        print(f"cocarry study-report: {error}", file=sys.stderr)
+        return 2
+    except (UnicodeDecodeError, csv.Error) as error:  # e.g. a binary file named trials.csv
+        print(
+            f"cocarry study-report: the files in {str(directory)!r} are not CSV text ({error})",
+            file=sys.stderr,
         )
-        skipped = summary["skipped_lines"]
-        if any(skipped.values()):
-            text += f"\nSkipped torn lines: {skipped}.\n"
-        (out / "summary.md").write_text(text)
-        if summary["n_valid"]:
-            write_figures(summary, out)
-        _questionnaire_figure(summary, out)
-        print(text)
-        return 0 if summary["n_valid"] else 1
+        return 2
+    folder = prepare_output_dir(directory if out is None else out, "--out")
+    write_json(folder / "summary.json", summary)
+    names = ", ".join(f"{k} = {p}" for k, p in enumerate(summary["participants"], start=1))
+    text = (
+        "# Study report\n\n"
+        f"Participants (subject numbers): {names or 'none'}.\n\n"
+        + summary_markdown(summary)
+        + "\n"
+        + _questionnaire_markdown(summary)
+    )
+    skipped = summary["skipped_lines"]
+    if any(skipped.values()):
+        text += f"\nSkipped torn lines: {skipped}.\n"
+    (folder / "summary.md").write_text(text)
+    if summary["n_valid"]:
+        write_figures(summary, folder)
+    _questionnaire_figure(summary, folder)
+    print(text)
+    return 0 if summary["n_valid"] else 1

@@ -10,7 +10,6 @@ from ...core.inputs import check_output_file, prepare_output_file
 from ...core.jsonfile import write_json
 from .config import BenchConfig
 from .report import format_report
-from .run import run_bench
 
 __all__ = ["Bench", "main"]
 
@@ -34,6 +33,8 @@ class Bench:
         Raises:
             InputError: ``json`` cannot be written (checked before the run).
         """
+        from .run import run_bench  # the sessions, the QP, viser and rerun: only when it runs
+
         if self.json is not None:
             prepare_output_file(self.json, "--json")
         cfg = BenchConfig.quick() if self.quick else BenchConfig.full()

@@ -19,9 +19,11 @@ TARGETS = {
     "telemetry_ratio": 0.10,
     "twin_cpu_cores": 1.5,
     "twin_rtf": 0.95,
+    "cli_help_over_bare_import": 2.5,
 }
 """The issues' targets: ratios and cores are upper bounds, real-time factors lower bounds
-(twin mode: both worlds in real time at 500 Hz, 1 client, rerun recording, <= 1.5 cores)."""
+(twin mode: both worlds in real time at 500 Hz, 1 client, rerun recording, <= 1.5 cores;
+``cocarry --help`` at most 2.5 times a bare ``import mujoco, numpy``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +52,9 @@ class BenchConfig:
     """Rope segment counts of the ``mj_step`` scan."""
     telemetry_repeats: int = 1
     """Runs of each telemetry mode (alternating the order of the modes); medians reported."""
+    startup_repeats: int = 5
+    """Runs of each start-up command (``cocarry --help``, ``cocarry trial --help``, the bare
+    import), in turn; medians reported."""
     label: str = "custom"
     """``full``, ``quick`` or ``custom`` (in the report's ``meta``)."""
 
@@ -83,5 +88,6 @@ class BenchConfig:
             render_frames=15,
             telemetry_sim_s=0.4,
             interactive_s=0.0,
+            startup_repeats=2,
             label="quick",
         )

@@ -6,7 +6,7 @@ import mink
 import mujoco
 import numpy as np
 
-from ....controllers.whole_body import WholeBodyParams
+from ....controllers.whole_body_params import WholeBodyParams
 
 __all__ = ["MinkExamplePeer"]
 

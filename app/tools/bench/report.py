@@ -98,6 +98,10 @@ def _targets(report: dict[str, Any], ratios: dict[str, dict[str, float]]) -> lis
     for mode, entry in report.get("telemetry", {}).get("modes", {}).items():
         if "ratio_to_control" in entry:
             add(f"telemetry.{mode}", entry["ratio_to_control"], TARGETS["telemetry_ratio"], True)
+    startup = report.get("startup", {})
+    if "cli_help_over_bare_import" in startup:
+        add("startup.cli_help_over_bare_import", startup["cli_help_over_bare_import"],
+            TARGETS["cli_help_over_bare_import"], True)  # fmt: skip
     twin = report.get("interactive_twin", {})
     if "cpu_cores" in twin:
         add("interactive_twin.cpu_cores", twin["cpu_cores"], TARGETS["twin_cpu_cores"], True)
@@ -183,9 +187,17 @@ def _per_step_table(report: dict[str, Any]) -> list[str]:
 
 
 def _section_lines(report: dict[str, Any]) -> list[str]:
-    """One line each for the rope scan, the switches, the render, telemetry, the interactive
-    runs, and the error of each failed section."""
+    """One line each for the start-up, the rope scan, the switches, the render, telemetry, the
+    interactive runs, and the error of each failed section."""
     lines = []
+    startup = report.get("startup", {})
+    if "cli_help_s" in startup:
+        lines.append(
+            f"start-up [s] (fresh processes, median of {startup['n']}): cocarry --help "
+            f"{startup['cli_help_s']:.2f}, cocarry trial --help {startup['trial_help_s']:.2f}, "
+            f"import mujoco, numpy {startup['bare_import_s']:.2f} "
+            f"(--help / bare import {startup['cli_help_over_bare_import']:.2f})"
+        )
     chain = report.get("chain", {})
     if chain and "error" not in chain:
         lines.append(
@@ -219,7 +231,16 @@ def _section_lines(report: dict[str, Any]) -> list[str]:
         else:
             lines.append(f"rerun telemetry ({mode}): {entry.get('error', '?')}")
     lines += _interactive_lines(report)
-    sections = ("chain", "rtf", "switch", "render", "telemetry", "interactive", "interactive_twin")
+    sections = (
+        "startup",
+        "chain",
+        "rtf",
+        "switch",
+        "render",
+        "telemetry",
+        "interactive",
+        "interactive_twin",
+    )
     for name in sections:
         entry = report.get(name)
         if isinstance(entry, dict) and "error" in entry:

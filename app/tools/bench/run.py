@@ -19,6 +19,7 @@ from .motion import new_session
 from .physics import bench_chain, bench_switches, real_time_factor, rope
 from .render import bench_render
 from .report import add_ratios_and_targets
+from .startup import bench_startup
 from .telemetry import bench_telemetry
 
 __all__ = ["run_bench"]
@@ -32,6 +33,10 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
     * ``schema``: 1. ``meta``: ``quick``, ``config`` (:class:`BenchConfig`), ``machine``
       (``cpus``, ``load_avg`` before and after, ``python``, versions of mujoco, mink, daqp,
       numpy, viser, rerun), ``wall_s`` and ``section_s`` (seconds per section).
+    * ``startup``: median wall times [s] of fresh processes, ``cli_help_s`` (``cocarry
+      --help``), ``trial_help_s`` (``cocarry trial --help``), ``bare_import_s`` (``python -c
+      "import mujoco, numpy"``), ``cli_help_over_bare_import``,
+      ``trial_help_over_bare_import``, ``n``, ``samples``, ``cli`` (:mod:`.startup`).
     * ``presets.<preset>`` for rigid, partial, rope: stats entries ``full``
       (``Session.step``), ``mj_step`` (physics of one control period on a copy of the state),
       ``qp`` (the bare ``daqp.solve`` call), ``whole_body`` (``WholeBodyController.compute``),
@@ -88,6 +93,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
         },
     }
     sections = _Sections(cfg, say)
+    say("start-up: cocarry --help, cocarry trial --help, import mujoco, numpy")
+    _section(report, "startup", lambda: bench_startup(cfg.startup_repeats))
     _section(report, "presets", sections.presets)
     _section(report, "chain", sections.chains)
     _section(report, "rtf", sections.rtfs)

@@ -24,9 +24,7 @@ from ...core.inputs import check_output_dir, prepare_output_dir
 from ...core.net import free_port
 from ...core.params import SessionParams
 from ...core.runner import check_speed
-from .clients import ClientPool
 from .events import Events
-from .gestures import Gestures
 from .monitor import Monitor
 from .process import listening_sockets, peak_rss_mb, rss_mb
 from .report import ErrorCounter, SoakReport
@@ -168,7 +166,9 @@ class _SoakRun:
 
     def _start_demo(self) -> None:
         """The demo on a free loopback port, and the drivers that act on it."""
-        from ...web.demo import start_demo
+        from ...web.demo import start_demo  # viser, the session, the QP: only when it runs
+        from .clients import ClientPool
+        from .gestures import Gestures
 
         soak = self.soak
         self.demo = start_demo(host="127.0.0.1", port=free_port(), params=soak.session,

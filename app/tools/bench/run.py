@@ -1,4 +1,8 @@
-"""One benchmark run: every section in order, each failure kept to its own section."""
+"""One benchmark run: every section in order, each failure kept to its own section.
+
+The sections that need viser or rerun (render, telemetry, interactive) import them when they
+run, so the headless sections measure a process that has not loaded them.
+"""
 
 from __future__ import annotations
 
@@ -14,13 +18,10 @@ from ...core import commands as cmd
 from ...core.session import Session
 from .config import SCHEMA_VERSION, BenchConfig
 from .control import bench_preset
-from .interactive import bench_interactive, bench_interactive_twin
 from .motion import new_session
 from .physics import bench_chain, bench_switches, real_time_factor, rope
-from .render import bench_render
 from .report import add_ratios_and_targets
 from .startup import bench_startup
-from .telemetry import bench_telemetry
 
 __all__ = ["run_bench"]
 
@@ -102,6 +103,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
     _section(report, "render", sections.render)
     _section(report, "telemetry", sections.telemetry)
     if cfg.interactive_s > 0:
+        from .interactive import bench_interactive, bench_interactive_twin
+
         say("interactive demo")
         _section(report, "interactive", lambda: bench_interactive(cfg))
         say("interactive demo, twin mode")
@@ -160,10 +163,14 @@ class _Sections:
 
     def render(self) -> dict[str, Any]:
         self.say("viser render cost")
+        from .render import bench_render
+
         return bench_render(self._session("rigid"), self.cfg)
 
     def telemetry(self) -> dict[str, Any]:
         self.say("rerun telemetry cost")
+        from .telemetry import bench_telemetry
+
         return bench_telemetry(self._session("rigid"), self.cfg)
 
 

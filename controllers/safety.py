@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import truediv
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -51,6 +52,8 @@ stopped for force; ``qp_failed``: stopping or stopped because the QP failed or i
 not finite; ``recovering``: ramping back up to the command after a released stop."""
 
 _STOP_STATES = ("protective_stop", "qp_failed")
+_ZERO9 = np.zeros(9)
+_ZERO9.flags.writeable = False
 
 
 def _six(value: float | tuple[float, ...], name: str, unit: str) -> tuple[float, ...]:
@@ -154,6 +157,7 @@ class SafetyMonitor:
     def __init__(self, params: SafetyParams | None = None) -> None:
         self._params = SafetyParams() if params is None else params
         self._out = np.zeros(9)
+        self._spare = np.zeros(9)  # filter_into's out for filter (which returns a copy)
         self._state: SafetyState = "ok"
         self._reason = ""
         self._clear_s = 0.0
@@ -220,13 +224,11 @@ class SafetyMonitor:
         if wb * s > p.max_base_yaw_rate_rad_s:
             s = p.max_base_yaw_rate_rad_s / wb
             why = f"base yaw rate {wb:.3g} rad/s > {p.max_base_yaw_rate_rad_s:.3g} rad/s"
-        # The largest |q̇_j| / q̇_max,j (the first one on a tie, as argmax).
-        j, r_max = 0, -1.0
-        for i, (v, vmax) in enumerate(zip(c[3:], self._qmax_list, strict=True)):
-            r = abs(v) / vmax
-            if r > r_max:
-                j, r_max = i, r
+        # The largest |q̇_j| / q̇_max,j (the first one on a tie, as argmax; c is finite).
+        ratios = list(map(truediv, map(abs, c[3:]), self._qmax_list))
+        r_max = max(ratios)
         if r_max * s > 1.0:
+            j = ratios.index(r_max)
             s = 1.0 / r_max
             why = f"arm joint {j + 1} speed {abs(c[3 + j]):.3g} rad/s > {self._qmax[j]:.4g}"
         if s < 1.0:
@@ -274,6 +276,18 @@ class SafetyMonitor:
         Returns:
             The safe command, the state and the reason.
         """
+        state = self.filter_into(qdot_cmd, force_norm_n, qp_ok, dt, self._spare)
+        return SafetyOutput(self._out.copy(), state, self._reason)
+
+    def filter_into(
+        self, qdot_cmd: npt.ArrayLike, force_norm_n: float, qp_ok: bool, dt: float, out: np.ndarray
+    ) -> SafetyState:
+        """:meth:`filter` writing the safe command into ``out`` (Shape (9,), float) instead of
+        a new array: the per-step call of a control loop. The reason is :attr:`reason`.
+
+        Returns:
+            The state (see :data:`SafetyState`).
+        """
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 [s], got {dt}")
         cmd = np.asarray(qdot_cmd, dtype=float)
@@ -310,17 +324,25 @@ class SafetyMonitor:
                 self._clear_s = 0.0
             # (1e-9 s slack so that e.g. 500 steps of 2 ms count as 1 s despite rounding)
             if trip is not None or self._clear_s < p.release_hold_s - 1e-9:
-                self._approach(np.zeros(9), dt)
-                return SafetyOutput(self._out.copy(), self._state, self._reason)
+                self._approach(_ZERO9, dt)
+                out[:] = self._out
+                return self._state
             self._state = "recovering"
             self._reason = f"released after {self._clear_s:.2f} s below {p.release_force_n} N"
 
         target, clamp_why = self._clamp(cmd, c)
         if self._state == "recovering":
             if not self._approach(target, dt):
-                return SafetyOutput(self._out.copy(), "recovering", self._reason)
+                out[:] = self._out
+                return self._state
         else:
             self._out[:] = target
         self._state = "clamped" if clamp_why else "ok"
         self._reason = clamp_why
-        return SafetyOutput(self._out.copy(), self._state, self._reason)
+        out[:] = self._out
+        return self._state
+
+    @property
+    def reason(self) -> str:
+        """Why the state after the last call is not ``ok`` (empty when ``ok``)."""
+        return self._reason

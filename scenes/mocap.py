@@ -10,7 +10,6 @@ hold), which is what a 500 Hz controller reading a 60 Hz stream sees.
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import math
 
@@ -69,12 +68,18 @@ class MocapSensor:
         """
         self._rng = np.random.default_rng(self.params.seed)
         p = np.asarray(p_world_hand, dtype=float).copy()
-        self._history: collections.deque[tuple[float, np.ndarray]] = collections.deque()
+        self._history = _History()
         self._next_sample_t = t_s
         self._last_sample_t: float | None = None
-        self._last_p = p.copy()
+        self._sample = np.zeros(3)
+        """The sample being taken [m] (noise added in place), Shape (3,)."""
+        self._v_raw = np.zeros(3)
+        """The differentiated velocity before the filter [m/s], Shape (3,)."""
+        self._noise = np.zeros(3)
         self.p_measured = p
+        """The last sample [m], Shape (3,); updated in place (copy it to keep a value)."""
         self.v_measured = np.zeros(3)
+        """The last velocity [m/s], Shape (3,); updated in place (copy it to keep a value)."""
 
     def set_params(self, params: MocapParams) -> None:
         """Change rate, latency, noise or filter at runtime; the measurement stays continuous."""
@@ -91,28 +96,84 @@ class MocapSensor:
             ``(p_measured [m], v_measured [m/s])``, each Shape (3,), held between samples.
         """
         prm = self.params
-        self._history.append((t_s, np.array(p_world_hand, dtype=float)))
+        history = self._history
+        history.append(t_s, p_world_hand)
         if t_s + 1e-12 < self._next_sample_t:
             return self.p_measured, self.v_measured
         # The sample taken now reports where the hand was latency_s ago.
-        t_seen = t_s - prm.latency_s
-        while len(self._history) > 1 and self._history[1][0] <= t_seen + 1e-12:
-            self._history.popleft()
-        p = self._history[0][1].copy()
+        p = history.take(t_s - prm.latency_s, self._sample)
         if prm.noise_m > 0.0:
-            p += self._rng.normal(0.0, prm.noise_m, size=3)
+            p += self._draw_noise(prm.noise_m)
+        v_out = self.v_measured
         if self._last_sample_t is None:
-            v = np.zeros(3)
+            v_out.fill(0.0)
         else:
-            v = (p - self._last_p) / max(t_s - self._last_sample_t, 1e-9)
-        if prm.velocity_filter_s > 0.0 and self._last_sample_t is not None:
-            a = 1.0 - math.exp(-(t_s - self._last_sample_t) / prm.velocity_filter_s)
-            v = self.v_measured + a * (v - self.v_measured)
+            filtered = prm.velocity_filter_s > 0.0
+            v = self._v_raw if filtered else v_out
+            np.subtract(p, self.p_measured, out=v)
+            v /= max(t_s - self._last_sample_t, 1e-9)
+            if filtered:
+                a = 1.0 - math.exp(-(t_s - self._last_sample_t) / prm.velocity_filter_s)
+                # v_measured + a (v - v_measured)
+                np.subtract(v, v_out, out=v)
+                v *= a
+                v_out += v
         self._last_sample_t = t_s
-        self._last_p = p
-        self.p_measured = p
-        self.v_measured = v
+        self.p_measured[:] = p
         self._next_sample_t += 1.0 / prm.rate_hz
         if self._next_sample_t <= t_s:  # after a rate change or a long pause
             self._next_sample_t = t_s + 1.0 / prm.rate_hz
         return self.p_measured, self.v_measured
+
+    def _draw_noise(self, noise_m: float) -> np.ndarray:
+        """White position noise [m], Shape (3,): ``rng.normal(0, noise_m, 3)``'s draws and
+        arithmetic (``0 + noise_m z``), into a buffer."""
+        z = self._rng.standard_normal(out=self._noise)
+        z *= noise_m
+        z += 0.0
+        return z
+
+
+class _History:
+    """The true hand positions fed since the last sample, oldest first: a ring of times [s]
+    (floats) and positions [m] (rows) that grows (doubling) only when a longer latency needs
+    more rows."""
+
+    def __init__(self, capacity: int = 64) -> None:
+        self._t = [0.0] * capacity
+        self._p = np.zeros((capacity, 3))
+        self._first = 0
+        self._n = 0
+
+    def append(self, t_s: float, p_world_hand: np.ndarray) -> None:
+        """Add the position ``p_world_hand`` [m], Shape (3,), at ``t_s`` [s] (a copy)."""
+        capacity = len(self._t)
+        if self._n == capacity:
+            self._grow()
+            capacity = len(self._t)
+        i = self._first + self._n
+        if i >= capacity:
+            i -= capacity
+        self._t[i] = t_s
+        self._p[i] = p_world_hand
+        self._n += 1
+
+    def take(self, t_seen: float, out: np.ndarray) -> np.ndarray:
+        """Drop every row but the last one at or before ``t_seen`` [s] (1e-12 s slack; the
+        oldest row stays when none is) and copy that row's position into ``out``."""
+        t, capacity = self._t, len(self._t)
+        first, n = self._first, self._n
+        nxt = first + 1 if first + 1 < capacity else 0
+        while n > 1 and t[nxt] <= t_seen + 1e-12:
+            first, n = nxt, n - 1
+            nxt = first + 1 if first + 1 < capacity else 0
+        self._first, self._n = first, n
+        out[:] = self._p[first]
+        return out
+
+    def _grow(self) -> None:
+        capacity = len(self._t)
+        order = [(self._first + i) % capacity for i in range(self._n)]
+        self._t = [self._t[i] for i in order] + [0.0] * self._n
+        self._p = np.concatenate((self._p[order], np.zeros((self._n, 3))))
+        self._first = 0

@@ -54,7 +54,8 @@ _SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 
 _STOP_STATES = ("protective_stop", "qp_failed")
 
 
-_ZERO9 = np.zeros(9)
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 _RECORD_LAYOUT = (
     ("step", 1), ("t", 1), ("alpha", 1), ("f_x", 3), ("v_adm_x", 3), ("v_h_x", 3), ("v_d_x", 3),
     ("x_d_x", 3), ("x_ee_x", 3), ("base_x", 3), ("hand_x", 3), ("target_x", 3),
@@ -85,6 +86,17 @@ def _index(adr: np.ndarray) -> slice | np.ndarray:
     if a.size and np.array_equal(a, np.arange(a[0], a[0] + a.size)):
         return slice(int(a[0]), int(a[0]) + a.size)
     return a
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float (its ``min(max(x, lo), hi)``, ties and signed zeros alike)."""
+    m = x if x > lo else lo
+    return m if m < hi else hi
+
+
+def _close(a: float, b: float) -> bool:
+    """``np.allclose``'s test of one finite pair at ``atol=1e-9`` (its default ``rtol=1e-5``)."""
+    return abs(a - b) <= 1e-9 + 1e-5 * abs(b)
 
 
 def _view(base: np.ndarray, adr: np.ndarray, what: str) -> np.ndarray:
@@ -147,6 +159,11 @@ class Session:
         """Where the hand target is heading (None: there already), see ``max_speed_m_s``."""
         self._followed: np.ndarray | None = None
         """The next step's hand target as given by :meth:`follow_target` (None: own goal)."""
+        self._goal_buf = np.zeros(3)  # what _goal points to when set [m]
+        self._target_step = np.zeros(3)  # the hand target's move this step [m]
+        self._qdot = np.zeros(9)
+        """The safe whole-body command of the last step [m/s, rad/s], Shape (9,), in place."""
+        self._arm_dq = np.zeros(6)  # scratch of the arm set-points [rad]
         self._bind_world()
         self.reset(count=False)
 
@@ -200,12 +217,9 @@ class Session:
         ≈ 0.2-1 µs; the step reads a dozen of them, so it keeps views of the data's memory.
         """
         d, ids, human = self.data, self.ids, self.world.human
-        self._v_ctrl = d.ctrl
         self._v_robot_q = _view(d.qpos, ids.robot_qpos_adr, "the robot's qpos")
         self._v_base_q = self._v_robot_q[:3]
         self._v_arm_q = self._v_robot_q[3:]
-        self._i_base_act = _index(self._robot_act[:3])
-        self._i_arm_act = _index(self._robot_act[3:])
         a = ids.ft_force_adr
         self._v_ft_force = d.sensordata[a : a + 3]
         self._v_R_world_ft = d.site_xmat[ids.site_ft]
@@ -215,9 +229,25 @@ class Session:
         self._v_x_ee = d.site_xpos[ids.site_ee]
         self._v_marker_robot = d.site_xpos[ids.site_marker_robot]
         self._v_marker_human = d.site_xpos[ids.site_marker_human]
+        self._v_ghost = d.mocap_pos[human.mocap_id]
+        self._v_base_ctrl = _view(d.ctrl, self._robot_act[:3], "the base's actuators")
+        self._v_arm_ctrl = _view(d.ctrl, self._robot_act[3:], "the arm's actuators")
         self._arm_lo = self._arm_range[:, 0].copy()
         self._arm_hi = self._arm_range[:, 1].copy()
         self._servo_kv_kp = self.servo.kv / self.servo.kp
+        self._bind_record_parts()
+
+    def _bind_record_parts(self) -> None:
+        """The groups :meth:`_record` concatenates into ``log.row[3:]``, in ``_RECORD_LAYOUT``
+        order: live views of ``data`` and the session's own buffers; the slots of the
+        reference's arrays (new each step) and of ``F_H`` are filled per step."""
+        self._record_flags = np.zeros(2)  # qp_ok, safety code
+        self._record_parts: list[np.ndarray] = [
+            _ZERO3, _ZERO3, _ZERO3, _ZERO3, self._v_x_ee,  # F_H, v_adm, v_h, v_d, x_d
+            self._v_x_ee, self._v_base_q, self._v_hand, self._v_target, self._v_arm_force,
+            self._v_marker_robot, self._v_marker_human, self._record_flags, self._qdot,
+        ]  # fmt: skip
+        self._record_tail = self.log.row[3:]
 
     def reset(self, count: bool = True) -> None:
         """Home state, object re-grasped, settled and tared; controllers restarted.
@@ -311,7 +341,7 @@ class Session:
         self.controller.reset(p_ee, quat_ee)
         self.mocap.reset(self.world.human_hand_pos(), d.time)
         self.safety.reset()
-        self._qdot = np.zeros(9)
+        self._qdot.fill(0.0)
         self._ref = None
         self._qp_ok = True
         self._safety_state = "ok"
@@ -370,16 +400,18 @@ class Session:
                 self.notice(f"rejected {type(c).__name__}: {error}")
 
     def _set_target(self, p: np.ndarray) -> None:
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
+        if p.shape != (3,) or not all(map(math.isfinite, p.tolist())):
             raise ValueError(f"hand target must be 3 finite numbers [m], got {p.tolist()}")
         ws = self.params.workspace
-        q = np.clip(p, ws.lower, ws.upper)
-        hand = self.world.human_hand_pos()
-        offset = q - hand
-        dist = float(np.linalg.norm(offset))
+        q = self._goal_buf
+        q[:] = list(map(_clip, p.tolist(), ws.lower, ws.upper))
+        hand = self._v_hand
+        offset = np.subtract(q, hand, out=self._target_step)
+        dist = math.sqrt(offset.dot(offset))  # np.linalg.norm's sqrt(x·x)
         if dist > ws.max_step_m:
-            q = hand + offset * (ws.max_step_m / dist)
-        if not np.allclose(q, p, atol=1e-9):
+            offset *= ws.max_step_m / dist
+            np.add(hand, offset, out=q)
+        if not all(map(_close, q.tolist(), p.tolist())):
             t = float(self.data.time)
             if not (0.0 <= t - self._clamp_notice_t < 1.0):  # one notice per second of a drag
                 self._clamp_notice_t = t
@@ -390,20 +422,25 @@ class Session:
                 )
         self._goal = q
 
-    def _track_goal(self) -> None:
-        """Move the hand target towards ``_goal`` by at most ``max_speed_m_s`` per second."""
-        goal = self._goal
-        if goal is None:
-            return
-        current = self.world.human_target
-        offset = goal - current
-        dist = math.sqrt(float(offset @ offset))
+    def _track_goal(self, goal: np.ndarray) -> None:
+        """Move the hand target towards ``goal`` [m], Shape (3,), by at most ``max_speed_m_s``
+        per second (in place: the target's views in ``data``)."""
+        current = self._v_target
+        offset = np.subtract(goal, current, out=self._target_step)
+        dist = math.sqrt(offset @ offset)
         step = self.params.workspace.max_speed_m_s * self.control_dt_s
         if dist <= step:
-            self.world.set_human_target(goal)
+            self._put_hand_target(goal)
             self._goal = None
         else:
-            self.world.set_human_target(current + offset * (step / dist))
+            offset *= step / dist
+            self._put_hand_target(np.add(current, offset, out=offset))
+
+    def _put_hand_target(self, p_world_target: np.ndarray) -> None:
+        """``World.set_human_target`` through the step's views: the arm actuators' ctrl and the
+        ghost's mocap position [m], Shape (3,)."""
+        self._v_target[:] = p_world_target
+        self._v_ghost[:] = p_world_target
 
     def follow_target(self, p_world_target: np.ndarray, step: int | None = None) -> None:
         """Use ``p_world_target`` [m], Shape (3,), as the hand target of the next step, as is:
@@ -458,12 +495,12 @@ class Session:
                 self._changes.flush(self._tick)
             if self._paused:
                 return
-            followed, self._followed = self._followed, None
-            if followed is None:
-                self._track_goal()
-            else:
-                self.world.set_human_target(followed)
-                self._goal = None
+            followed = self._followed
+            if followed is not None:
+                self._followed = self._goal = None
+                self._put_hand_target(followed)
+            elif self._goal is not None:
+                self._track_goal(self._goal)
             self._control()
             self.world.step(self._n_substeps)
             self.step_count += 1
@@ -484,40 +521,45 @@ class Session:
             return
         ref = self.controller.update(f_h, v_h, dt)
         self._ref = ref
-        q = self._v_robot_q
-        result = self.wbc.compute(q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
-        self._qp_ok = bool(result.ok)
-        out = self.safety.filter(result.qdot, math.hypot(*f_h.tolist()), self._qp_ok, dt)
-        self._qdot = out.qdot
-        state = str(out.state)
-        if state != self._safety_state:
-            self._notice_safety_change(state, out.reason)
-        self._safety_state, self._safety_reason = state, out.reason
-        if state in ("protective_stop", "qp_failed"):
-            # The robot stops: keep the reference on the robot so nothing winds up.
-            p_ee, quat_ee = self._ee_pose()
-            self.controller.reset(p_ee, self.controller.quat_wxyz_d)
-            del quat_ee
+        result = self.wbc.compute(self._v_robot_q, ref.p_world_d, ref.quat_wxyz_d, ref.twist_d, dt)
+        self._qp_ok = qp_ok = bool(result.ok)
+        safety = self.safety
         qdot = self._qdot
-        ctrl = self._v_ctrl
-        ctrl[self._i_base_act] = qdot[:3]
+        state = safety.filter_into(result.qdot, math.hypot(*f_h.tolist()), qp_ok, dt, qdot)
+        if state != self._safety_state:
+            self._notice_safety_change(state, safety.reason)
+        self._safety_state, self._safety_reason = state, safety.reason
+        if state in _STOP_STATES:
+            self._hold_reference()
+        self._set_points(qdot, dt)
+
+    def _set_points(self, qdot: np.ndarray, dt: float) -> None:
+        """Actuator set-points for the whole-body command ``qdot`` [m/s, rad/s], Shape (9,),
+        over ``dt`` [s]: base velocities, and the arm servos' ``q_des`` integrated (in place)."""
+        self._v_base_ctrl[:] = qdot[:3]
         q_arm = self._v_arm_q
         qdot_arm = qdot[3:]
-        q_des = self._q_des + qdot_arm * dt
+        q_des, dq = self._q_des, self._arm_dq
+        np.multiply(qdot_arm, dt, out=dq)
+        q_des += dq
         # Anti wind-up: the set-point never runs away from the joint by more than 0.1 rad.
         # (np.clip(x, lo, hi) = min(max(x, lo), hi), as ufuncs: np.clip's wrapper costs 4x.)
-        np.maximum(q_des, q_arm - 0.1, out=q_des)
-        np.minimum(q_des, q_arm + 0.1, out=q_des)
+        np.maximum(q_des, np.subtract(q_arm, 0.1, out=dq), out=q_des)
+        np.minimum(q_des, np.add(q_arm, 0.1, out=dq), out=q_des)
         np.maximum(q_des, self._arm_lo, out=q_des)
         np.minimum(q_des, self._arm_hi, out=q_des)
-        self._q_des = q_des
         # ArmServo.ctrl: q_des + (kv / kp) q̇_des.
-        ctrl[self._i_arm_act] = q_des + self._servo_kv_kp * qdot_arm
+        np.add(q_des, np.multiply(self._servo_kv_kp, qdot_arm, out=dq), out=self._v_arm_ctrl)
+
+    def _hold_reference(self) -> None:
+        """The robot stops: keep the reference on the robot so nothing winds up."""
+        p_ee, _ = self._ee_pose()
+        self.controller.reset(p_ee, self.controller.quat_wxyz_d)
 
     def _hold_for_tare(self, t: float) -> None:
         """A control period of a runtime tare at ``t`` [s]: hold still, feed the F/T reading;
         when the tare is done, restart the controllers from the held pose."""
-        self._qdot = np.zeros(9)
+        self._qdot.fill(0.0)
         self._hold_robot()
         if self._tare.advance(t, self.wrench, self._v_ft_force, self._v_R_world_ft):
             self._restart_controllers()
@@ -535,30 +577,27 @@ class Session:
             )
 
     def _record(self) -> None:
-        # One concatenate into the row, in CHANNELS order (checked by _RECORD_LAYOUT at
-        # import): a slice assignment per channel group cost ≈ 20 µs per step.
+        # One concatenate of the bound groups into row[3:], in CHANNELS order (checked by
+        # _RECORD_LAYOUT at import); a slice assignment per channel group cost ≈ 20 µs per
+        # step, a concatenate of a new tuple with lists ≈ 7 µs, this ≈ 3 µs.
         ref = self._ref
+        parts = self._record_parts
+        parts[0] = self._f_h
         if ref is not None:
-            head = [self.step_count, self.data.time, ref.alpha]
-            parts: tuple[Any, ...] = (head, self._f_h, ref.v_adm, ref.v_h, ref.v_d, ref.p_world_d)
+            parts[1], parts[2], parts[3], parts[4] = ref.v_adm, ref.v_h, ref.v_d, ref.p_world_d
+            alpha = ref.alpha
         else:
-            head = [self.step_count, self.data.time, 0.0]
-            parts = (head, self._f_h, _ZERO9, self._v_x_ee)
-        np.concatenate(
-            (
-                *parts,
-                self._v_x_ee,
-                self._v_base_q,
-                self._v_hand,
-                self._v_target,
-                self._v_arm_force,
-                self._v_marker_robot,
-                self._v_marker_human,
-                [float(self._qp_ok), _SAFETY_CODE.get(self._safety_state, 0.0)],
-                self._qdot,
-            ),
-            out=self.log.row,
-        )
+            parts[1] = parts[2] = parts[3] = _ZERO3
+            parts[4] = self._v_x_ee
+            alpha = 0.0
+        flags = self._record_flags
+        flags[0] = self._qp_ok
+        flags[1] = _SAFETY_CODE.get(self._safety_state, 0.0)
+        np.concatenate(parts, out=self._record_tail)
+        row = self.log.row
+        row[0] = self.step_count
+        row[1] = self.data.time
+        row[2] = alpha
         self.log.commit()
 
     # ------------------------------------------------------------------ readers

@@ -88,17 +88,17 @@ class Recordings:
             self.next_rotation = now + self.rotate_s
 
     def close(self) -> None:
-        """Close the telemetry and its last file."""
+        """Close the last file (sampled as at every rotation), then the telemetry."""
         if self.telemetry is None:
             return
         try:
-            path = self.telemetry.close()
+            path = self.telemetry.stop_recording()
             if path is not None:
                 self.paths.append(Path(path))
+            self._sample()  # the same moment as a rotation's: file closed, stream still open
+            self.telemetry.close()
         except Exception as error:
             self.telemetry_error(f"close failed: {error}")
-        else:
-            self._sample()
 
     def _sample(self) -> None:
         """The RSS with no file open into the report, once the warm-up is over: what a file

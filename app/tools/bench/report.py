@@ -178,6 +178,11 @@ def _per_step_table(report: dict[str, Any]) -> list[str]:
         + "".join(f"{rtf.get(n, math.nan):>18.1f}" for n in names)
         + (f"   rope N=40: {rtf['rope_n40']:.1f}" if isinstance(rtf.get("rope_n40"), float) else "")
     )
+    rtf_fresh = rtf.get("fresh", {})
+    lines.append(
+        f"{'  same on a new session (wall)':<{_W0}s}"
+        + "".join(f"{rtf_fresh.get(n, math.nan):>18.1f}" for n in names)
+    )
     lines.append(
         f"{'headless RTF (sim / CPU time)':<{_W0}s}"
         + "".join(f"{rtf_cpu.get(n, math.nan):>18.1f}" for n in names)

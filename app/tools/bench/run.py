@@ -51,6 +51,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
     * ``rtf.<preset>`` and ``rtf.rope_n40``: headless real-time factor at 500 Hz [-]
       (simulated / wall time); ``rtf.cpu.<same keys>``: simulated / CPU time of the stepping
       thread (the wall figure on a free core; on a loaded machine the wall one is lower);
+      ``rtf.fresh.<preset>``: the wall figure of a new session (the others reuse the
+      per-preset section's sessions: the two agree when reuse costs nothing);
       ``rtf.rope_n40_nq``.
     * ``switch``: stats ``object_preset`` (rigid/partial/rope, a runtime parameter change),
       ``object_preset_max_us``, ``controller`` (aci <-> admittance), ``object_rebuild``
@@ -149,6 +151,11 @@ class _Sections:
         for preset in PRESET_NAMES:
             self.say(f"real-time factor: {preset}")
             out[preset], out["cpu"][preset] = real_time_factor(self._session(preset), sim_s)
+        out["fresh"] = {}
+        for preset in PRESET_NAMES:
+            self.say(f"real-time factor: {preset}, a new session")
+            fresh = new_session(preset, self.cfg.settle_s)
+            out["fresh"][preset], _ = real_time_factor(fresh, sim_s)
         self.say("real-time factor: rope with 40 segments")
         rope40 = self._session("rope")
         rope40.submit(cmd.SetObject(rope(40)))

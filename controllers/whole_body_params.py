@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .safety import UR16E_MAX_JOINT_SPEED_RAD_S
+
 __all__ = ["ARM_JOINT_NAMES", "ROBOT_DOF", "WholeBodyParams"]
 
 ROBOT_DOF = 9
@@ -20,9 +22,6 @@ ROBOT_DOF = 9
 then the six arm joints."""
 ARM_JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 """The UR16e's joints, base to wrist."""
-
-# UR16e joint speed limits [rad/s] (Universal Robots: base/shoulder 120 deg/s, others 180 deg/s).
-_UR16E_SPEEDS = (2.094, 2.094, 3.142, 3.142, 3.142, 3.142)
 
 
 def _as_tuple(
@@ -86,7 +85,7 @@ class WholeBodyParams:
     damping_min: float = 0.05
     max_base_speed_m_s: float = 1.0
     max_base_yaw_rate_rad_s: float = 1.5
-    max_arm_speed_rad_s: tuple[float, ...] | float = _UR16E_SPEEDS
+    max_arm_speed_rad_s: tuple[float, ...] | float = UR16E_MAX_JOINT_SPEED_RAD_S
     position_limit_gain: float = 0.95
     null_space_rcond: float = 1e-9
     qp_primal_tol: float = 1e-12

@@ -8,15 +8,32 @@ MjData arenas of several MB for the session and for the telemetry's kinematics) 
 ≈ 1.3 MB per 30 s of recording with object switches that way; with the threshold pinned, by
 ≈ 0.3 MB (docs/session.md, "Memory"). :func:`pin_mmap_threshold` pins it, as the environment
 variable ``MALLOC_MMAP_THRESHOLD_`` would; elsewhere than glibc it does nothing.
+
+rerun's Python SDK builds what telemetry logs as pyarrow arrays, which rerun's own threads free
+once written. pyarrow's default pool is its bundled mimalloc, which kept that memory: a soak
+grew by ≈ 1.6 MB per recording file (30-s files, 8 min; with the system allocator 0.4 MB).
+pyarrow chooses its C++ default pool once, when it loads, from ``ARROW_DEFAULT_MEMORY_POOL``
+(``pyarrow.set_memory_pool`` reaches only pyarrow's Python-level calls, not rerun's), so
+:func:`prefer_system_arrow_pool` sets that variable when ``cocarry.app`` is imported.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
 import sys
 
-__all__ = ["MMAP_THRESHOLD_BYTES", "pin_mmap_threshold"]
+__all__ = [
+    "ARROW_POOL_ENV",
+    "MMAP_THRESHOLD_BYTES",
+    "arrow_pool_backend",
+    "pin_mmap_threshold",
+    "prefer_system_arrow_pool",
+]
+
+ARROW_POOL_ENV = "ARROW_DEFAULT_MEMORY_POOL"
+"""The environment variable pyarrow reads its default pool from when it loads."""
 
 MMAP_THRESHOLD_BYTES = 128 * 1024
 """glibc's own starting threshold [bytes], kept instead of raised."""
@@ -37,3 +54,18 @@ def pin_mmap_threshold(threshold_bytes: int = MMAP_THRESHOLD_BYTES) -> bool:
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
     return bool(mallopt(_M_MMAP_THRESHOLD, int(threshold_bytes)))
+
+
+def prefer_system_arrow_pool() -> bool:
+    """Ask for the system allocator as pyarrow's pool unless the user chose one; True if
+    pyarrow is not loaded yet (later, the choice has been made and this changes nothing)."""
+    os.environ.setdefault(ARROW_POOL_ENV, "system")
+    return "pyarrow" not in sys.modules
+
+
+def arrow_pool_backend() -> str:
+    """The backend of pyarrow's default pool (``system``, ``mimalloc`` or ``jemalloc``);
+    imports pyarrow."""
+    import pyarrow as pa
+
+    return pa.default_memory_pool().backend_name

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from rerun.recording_stream import RecordingStream
 
+from ..core.memory import ARROW_POOL_ENV, arrow_pool_backend
 from ..core.snapshot import SessionLike, Snapshot
 from ..core.steplog import COLUMN
 from ..paper.path import TRACK_START_M, PathParams, path_waypoints
@@ -58,6 +59,26 @@ _LOG = logging.getLogger(__name__)
 
 _SPACE_CHECK_S = 2.0
 """Time between two free-space checks of a recording's disk [s, wall]."""
+
+
+def _warn_unless_system_arrow_pool() -> None:
+    """Once per process: a pool other than the system's keeps what rerun's threads free
+    (``cocarry.app.core.memory``), so a long demo grows with every recording file."""
+    global _POOL_CHECKED
+    if _POOL_CHECKED:
+        return
+    _POOL_CHECKED = True
+    backend = arrow_pool_backend()
+    if backend != "system":
+        _LOG.warning(
+            "pyarrow allocates from %s, not the system allocator (pyarrow was loaded before "
+            "cocarry.app, or %s says so): a long-running demo grows with each recording file",
+            backend,
+            ARROW_POOL_ENV,
+        )
+
+
+_POOL_CHECKED = False
 
 
 class Telemetry(LiveOutputs):
@@ -85,6 +106,7 @@ class Telemetry(LiveOutputs):
         track_points: np.ndarray | None = None,
         on_error: Callable[[str], None] | None = None,
     ) -> None:
+        _warn_unless_system_arrow_pool()
         self.session = session
         self.params = TelemetryParams() if params is None else params
         p = self.params

@@ -47,7 +47,6 @@ from .wrench import (
 
 if TYPE_CHECKING:
     from .whole_body import (
-        PlainMinkWholeBody,
         PoseVelocityTask,
         WholeBodyController,
         WholeBodyResult,
@@ -68,7 +67,6 @@ __all__ = [
     "AdmittanceParams",
     "CollaborativeController",
     "ControllerParams",
-    "PlainMinkWholeBody",
     "PoseVelocityTask",
     "Reference",
     "ReferenceGenerator",

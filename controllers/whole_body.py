@@ -18,15 +18,17 @@ The robot is a planar omni base (``base_x``, ``base_y``, ``base_yaw``) carrying 
   keeps the limits, so :math:`J \dot q = J \dot q_1`.
 
 :class:`WholeBodyController` assembles the QP from cached arrays and calls daqp directly;
-:class:`PlainMinkWholeBody` builds the same problem with mink's tasks and ``solve_ik`` as the
-cross-check and benchmark peer. The full derivation: ``docs/control.md``.
+:class:`~.whole_body_mink.PlainMinkWholeBody` builds the same problem with mink's tasks and
+``solve_ik`` as the cross-check and benchmark peer. The full derivation: ``docs/control.md``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import daqp
 import mink
@@ -37,12 +39,14 @@ import numpy.typing as npt
 from .whole_body_params import ARM_JOINT_NAMES, ROBOT_DOF, WholeBodyParams
 
 __all__ = [
-    "PlainMinkWholeBody",
     "PoseVelocityTask",
     "WholeBodyController",
     "WholeBodyResult",
+    "arm_manipulability",
+    "check_robot_model",
     "damping_factor",
     "inverse_right_jacobian_so3",
+    "validate_inputs",
 ]
 
 _NV = ROBOT_DOF
@@ -128,7 +132,7 @@ def inverse_right_jacobian_so3(phi: np.ndarray, out: np.ndarray | None = None) -
     return res
 
 
-def _check_model(model: mujoco.MjModel, q_def: npt.ArrayLike) -> np.ndarray:
+def check_robot_model(model: mujoco.MjModel, q_def: npt.ArrayLike) -> np.ndarray:
     if model.nq != _NV or model.nv != _NV:
         raise ValueError(
             f"expected the robot-only model with nq = nv = {_NV} (base_x, base_y, base_yaw, "
@@ -226,8 +230,16 @@ class PoseVelocityTask(mink.Task):
 
     def update_from_data(self, data: mujoco.MjData) -> None:
         """:meth:`update` from an MjData of ``model`` after ``mj_kinematics`` + ``mj_comPos``."""
+        self.update_error_from_data(data)  # (views of the site pose, made once per data)
+        jrinv = inverse_right_jacobian_so3(self._err_r, out=self._jrinv)
+        np.dot(jrinv, self.jacr, out=self._jac_rot)
+        self._ff_v[:] = self._tw_v
+        np.dot(self._jrinv_T, self._tw_w, out=self._ff_w)
+
+    def update_error_from_data(self, data: mujoco.MjData) -> None:
+        """The MuJoCo part of :meth:`update_from_data`: the site Jacobian (``jacp``, ``jacr``)
+        and ``error``; the compiled kernel computes the rest."""
         if data is not self._views_of:
-            # Views of this data's site pose (``data.site_xpos`` builds an array per access).
             self._site_xpos = data.site_xpos[self.site_id]
             self._site_xmat = data.site_xmat[self.site_id]
             self._views_of = data
@@ -236,12 +248,7 @@ class PoseVelocityTask(mink.Task):
         mujoco.mju_mat2Quat(self._quat, self._site_xmat)
         mujoco.mju_negQuat(self._quat_inv, self._quat)
         mujoco.mju_mulQuat(self._quat_err, self.quat_wxyz_d, self._quat_inv)
-        phi = self._err_r
-        mujoco.mju_quat2Vel(phi, self._quat_err, 1.0)
-        jrinv = inverse_right_jacobian_so3(phi, out=self._jrinv)
-        np.dot(jrinv, self.jacr, out=self._jac_rot)
-        self._ff_v[:] = self._tw_v
-        np.dot(self._jrinv_T, self._tw_w, out=self._ff_w)
+        mujoco.mju_quat2Vel(self._err_r, self._quat_err, 1.0)
 
     def pose_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Pose error e = [p_d - p; rotvec(R_d Rᵀ)] [m, rad], Shape (6,), world frame."""
@@ -259,7 +266,7 @@ class PoseVelocityTask(mink.Task):
         return self.jacobian.copy()
 
 
-def _arm_manipulability(jacp: np.ndarray, jacr: np.ndarray) -> float:
+def arm_manipulability(jacp: np.ndarray, jacr: np.ndarray) -> float:
     """|det J_a| of the 6×6 arm block of a site Jacobian (any frame)."""
     J_a = np.empty((6, 6))
     J_a[:3] = jacp[:, _ARM]
@@ -267,7 +274,7 @@ def _arm_manipulability(jacp: np.ndarray, jacr: np.ndarray) -> float:
     return abs(float(np.linalg.det(J_a)))
 
 
-def _validate_inputs(
+def validate_inputs(
     q: npt.ArrayLike,
     p_world_d: npt.ArrayLike,
     quat_wxyz_d: npt.ArrayLike,
@@ -307,7 +314,7 @@ def _fast_inputs(
     twist_d: npt.ArrayLike,
     dt: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """:func:`_validate_inputs` for float64 arrays of the right shapes (the per-step case) in
+    """:func:`validate_inputs` for float64 arrays of the right shapes (the per-step case) in
     a few attribute checks; anything else (lists, a (3,) twist, bad values) takes the full
     path, which raises the errors."""
     if (
@@ -331,7 +338,15 @@ def _fast_inputs(
         if 1e-9 < norm < math.inf:
             quat = quat_wxyz_d if norm == 1.0 else quat_wxyz_d / norm
             return q, p_world_d, quat, twist_d, dt
-    return _validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
+    return validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
+
+
+class _Kernel(NamedTuple):
+    """The compiled functions of :mod:`.whole_body_kernel` (imported only when chosen)."""
+
+    assemble_qp: Callable[..., tuple[float, float, bool]]
+    project_posture: Callable[..., tuple[float, bool]]
+    pack_constants: Callable[..., Any]
 
 
 class WholeBodyController:
@@ -361,7 +376,7 @@ class WholeBodyController:
         """
         self.params = WholeBodyParams() if params is None else params
         self.model = model
-        self.q_def = _check_model(model, q_def)
+        self.q_def = check_robot_model(model, q_def)
         self.configuration = mink.Configuration(model, self.q_def)
         self.pose_task = PoseVelocityTask(model, self.params)
         self.configuration_limit = mink.ConfigurationLimit(
@@ -419,6 +434,15 @@ class WholeBodyController:
         self._bounds_dt = math.nan
         self._vdt = np.zeros(_NV)
         self._neg_vdt = np.zeros(_NV)
+        self._kernel: _Kernel | None = None
+        if self.params.kernel == "numba":
+            from .whole_body_kernel import assemble_qp, pack_constants, project_posture
+
+            self._kernel = _Kernel(assemble_qp, project_posture, pack_constants)
+        self._consts = np.zeros(56)
+        self._posture = np.concatenate([self.q_def, self._w3_2gamma])
+        self._work6 = np.zeros((6, 6))
+        self._pack_constants()
         self._J_a = np.zeros((6, 6))
         self._J_a_p = self._J_a[:3]
         self._J_a_r = self._J_a[3:]
@@ -441,6 +465,26 @@ class WholeBodyController:
         self.params = dataclasses.replace(self.params, task_gain=gains)  # validates
         self._K[:] = self.params.task_gain
         self.pose_task.task_gain[:] = self.params.task_gain
+        self._pack_constants()
+
+    def _pack_constants(self) -> None:
+        """The compiled kernel's constants (gains, weights, boxes) from the cached arrays."""
+        if self._kernel is not None:
+            p = self.params
+            self._kernel.pack_constants(
+                self._K,
+                self._w1,
+                self._w2,
+                self._vmax,
+                self._q_lower,
+                self._q_upper,
+                math.nan,
+                self._gain_q,
+                p.manipulability_threshold,
+                p.damping_min,
+                p.damping_max,
+                out=self._consts,
+            )
 
     def compute(
         self,
@@ -473,6 +517,8 @@ class WholeBodyController:
             mujoco.mj_makeConstraint(self.model, cfg_data)
         task = self.pose_task
         task.set_target(p_d, quat_d, tw, dt)
+        if self._kernel is not None:
+            return self._compute_compiled(q_arr, dt)
         task.update_from_data(cfg_data)
         J = self._J
 
@@ -518,6 +564,60 @@ class WholeBodyController:
             qdot_task + qdot_null, True, w, k, task.error.copy(), qdot_task, qdot_null, s
         )
 
+    def _compute_compiled(self, q: np.ndarray, dt: float) -> WholeBodyResult:
+        """:meth:`compute`'s arithmetic in :mod:`.whole_body_kernel` (after the kinematics)."""
+        kernel, task, consts = self._kernel, self.pose_task, self._consts
+        assert kernel is not None
+        task.update_error_from_data(self._cfg_data)
+        consts[48] = dt
+        w, k, feasible = kernel.assemble_qp(
+            self._J,
+            task.jacr,
+            task.error,
+            task.xdot_ff,
+            task.twist_d,
+            q,
+            consts,
+            self._H,
+            self._f,
+            self._lb,
+            self._ub,
+            self._work6,
+        )
+        if not feasible:
+            return self._failed(w, k)
+        x, _, exitflag, _ = daqp.solve(
+            self._H,
+            self._f,
+            self._A,
+            self._ub,
+            self._lb,
+            self._sense,
+            primal_tol=self.params.qp_primal_tol,
+        )
+        if exitflag < 1:
+            return self._failed(w, k)
+        qdot_task, qdot_null, qdot = np.empty(_NV), np.empty(_NV), np.empty(_NV)
+        s, needs_svd = kernel.project_posture(
+            x,
+            self._J,
+            q,
+            consts,
+            self._posture,
+            self._lb,
+            self._ub,
+            qdot_task,
+            qdot_null,
+            qdot,
+            self._work6,
+        )
+        if needs_svd:
+            qdot0 = np.subtract(self.q_def, q, out=self._tmp)
+            qdot0 *= self._w3_2gamma
+            qdot_null, s = self._svd_null_space(self._J, qdot0, qdot_task, self._lb, self._ub, dt)
+            qdot = qdot_task + qdot_null
+        return _result(qdot, True, w, k, task.error.copy(), qdot_task, qdot_null, s)
+
     def _failed(self, w: float, k: float) -> WholeBodyResult:
         zeros = np.zeros(_NV)
         error = self.pose_task.error.copy()
@@ -560,6 +660,18 @@ class WholeBodyController:
             J_max = float(np.abs(J, out=self._absJ).max())
             if residual <= 1e-12 * J_max * q0_max:
                 return _scale_into_box(qdot_task, n, lb, ub, dt)
+        return self._svd_null_space(J, qdot0, qdot_task, lb, ub, dt)
+
+    def _svd_null_space(
+        self,
+        J: np.ndarray,
+        qdot0: np.ndarray,
+        qdot_task: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, float]:
+        """s N q̇_0 by the SVD of J (rank-deficient or ill-conditioned J)."""
         _, sv, Vt = np.linalg.svd(J, full_matrices=True)
         rank = int(np.count_nonzero(sv > self.params.null_space_rcond * sv[0]))
         Z = Vt[rank:]
@@ -614,100 +726,3 @@ def _scale_into_box(
             if room > s * ni:
                 s = min(room, 0.0) / ni
     return s * n, s
-
-
-class PlainMinkWholeBody:
-    """The same controller built the straightforward way: mink tasks + ``mink.solve_ik``.
-
-    The primary task is :class:`PoseVelocityTask` plus mink's ``DampingTask`` with
-    ``cost = k √diag(W2)``, the limits mink's ``ConfigurationLimit`` and ``VelocityLimit``,
-    solved by ``mink.solve_ik(..., solver="daqp", damping=0)``. The manipulability comes from
-    mink's body-frame Jacobian (the determinant is frame-invariant). The null space uses
-    ``np.linalg.pinv`` and the scaling the stacked ``G Δq <= h`` of the limits. It is the
-    cross-check of :class:`WholeBodyController` (same q̇ to round-off) and the benchmark peer.
-    """
-
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        q_def: npt.ArrayLike,
-        params: WholeBodyParams | None = None,
-    ):
-        """Same arguments as :class:`WholeBodyController`."""
-        self.params = WholeBodyParams() if params is None else params
-        self.model = model
-        self.q_def = _check_model(model, q_def)
-        self.configuration = mink.Configuration(model, self.q_def)
-        self.pose_task = PoseVelocityTask(model, self.params)
-        self.damping_task = mink.DampingTask(model, cost=np.sqrt(self.params.damping_weight))
-        self.limits: list[mink.Limit] = [
-            mink.ConfigurationLimit(model, gain=self.params.position_limit_gain),
-            mink.VelocityLimit(model, self.params.velocity_limits()),
-        ]
-
-    def compute(
-        self,
-        q: npt.ArrayLike,
-        p_world_d: npt.ArrayLike,
-        quat_wxyz_d: npt.ArrayLike,
-        twist_d: npt.ArrayLike,
-        dt: float,
-    ) -> WholeBodyResult:
-        """Same contract as :meth:`WholeBodyController.compute`."""
-        q_arr, p_d, quat_d, tw, dt = _validate_inputs(q, p_world_d, quat_wxyz_d, twist_d, dt)
-        cfg = self.configuration
-        cfg.update(q_arr)
-        self.pose_task.set_target(p_d, quat_d, tw, dt)
-        error = self.pose_task.pose_error(cfg)
-
-        J_body = cfg.get_frame_jacobian(self.params.site_name, "site")
-        w = _arm_manipulability(J_body[:3], J_body[3:])
-        k = damping_factor(w, self.params)
-        self.damping_task.set_cost(k * np.sqrt(np.asarray(self.params.damping_weight)))
-
-        zeros = np.zeros(_NV)
-        try:
-            qdot_task = mink.solve_ik(
-                cfg,
-                [self.pose_task, self.damping_task],
-                dt,
-                solver="daqp",
-                damping=0.0,
-                limits=self.limits,
-                primal_tol=self.params.qp_primal_tol,
-            )
-        except mink.NoSolutionFound:
-            return WholeBodyResult(zeros, False, w, k, error, zeros.copy(), zeros.copy(), 0.0)
-
-        # Clip to the box of the limits (removes the solver's primal tolerance).
-        G, h = self._stacked_limits(dt)
-        for row, bound in zip(G, h, strict=True):
-            i = int(np.flatnonzero(row)[0])
-            if row[i] > 0:
-                qdot_task[i] = min(qdot_task[i], bound / (row[i] * dt))
-            else:
-                qdot_task[i] = max(qdot_task[i], bound / (row[i] * dt))
-
-        W3 = np.diag(self.params.posture_weight)
-        qdot0 = 2.0 * self.params.posture_gain * W3 @ (self.q_def - q_arr)
-        J = self.pose_task.compute_jacobian(cfg)
-        N = np.eye(_NV) - np.linalg.pinv(J, rtol=self.params.null_space_rcond) @ J
-        n = N @ qdot0
-
-        # Largest s in [0, 1] with G (q̇_1 + s n) dt <= h over all limit rows.
-        Gn = G @ n * dt
-        slack = np.maximum(h - G @ qdot_task * dt, 0.0)
-        grow = Gn > 0.0
-        s = float(min(1.0, np.min(slack[grow] / Gn[grow]))) if np.any(grow) else 1.0
-        qdot_null = s * n
-        return WholeBodyResult(qdot_task + qdot_null, True, w, k, error, qdot_task, qdot_null, s)
-
-    def _stacked_limits(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """All limits as one ``G Δq <= h`` (rows of ±unit vectors here)."""
-        G_rows, h_rows = [], []
-        for limit in self.limits:
-            c = limit.compute_qp_inequalities(self.configuration, dt)
-            if c.G is not None and c.h is not None:
-                G_rows.append(c.G)
-                h_rows.append(c.h)
-        return np.vstack(G_rows), np.concatenate(h_rows)

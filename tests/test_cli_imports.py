@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-HEAVY = ("mink", "qpsolvers", "daqp", "scipy", "viser", "rerun", "matplotlib")
+HEAVY = ("mink", "qpsolvers", "daqp", "numba", "scipy", "viser", "rerun", "matplotlib")
 """What building the CLI must not import: the whole-body QP's solver stack (mink pulls
-qpsolvers -> scipy.sparse), the statistics (scipy.stats), the browser (viser), the
-telemetry (rerun) and the figures (matplotlib)."""
+qpsolvers -> scipy.sparse) and its compiled kernel (numba), the statistics (scipy.stats), the
+browser (viser), the telemetry (rerun) and the figures (matplotlib)."""
 
 SUBCOMMANDS = ("demo", "trial", "study", "study-report", "bench", "soak", "replay")
 

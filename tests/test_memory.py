@@ -91,3 +91,41 @@ def test_recordings_allocate_arrow_buffers_from_the_system_pool(tmp_path: Path) 
     backend, system_b, mimalloc_b, err = _arrow_probe(tmp_path / "late.rrd", "late")
     assert backend == "mimalloc" and mimalloc_b > 100_000, (backend, system_b, mimalloc_b)
     assert "pyarrow allocates from mimalloc, not the system allocator" in err
+
+
+_ARENA_PROBE = r"""
+import ctypes, ctypes.util, sys, threading
+from cocarry.app.core.memory import limit_malloc_arenas
+capped = limit_malloc_arenas(2) if sys.argv[1] == "cap" else False
+libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+libc.malloc.restype = ctypes.c_void_p
+barrier = threading.Barrier(8)
+def work():
+    barrier.wait()  # all eight allocate at once: each would get its own arena
+    blocks = [libc.malloc(256) for _ in range(2000)]
+    barrier.wait()
+threads = [threading.Thread(target=work) for _ in range(8)]
+for t in threads: t.start()
+for t in threads: t.join()
+libc.open_memstream.restype = ctypes.c_void_p
+buf, size = ctypes.c_char_p(), ctypes.c_size_t()
+stream = libc.open_memstream(ctypes.byref(buf), ctypes.byref(size))
+libc.malloc_info(0, ctypes.c_void_p(stream))
+libc.fclose(ctypes.c_void_p(stream))
+print(capped, buf.value.decode().count("<heap nr="))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
+def test_threads_share_at_most_the_capped_number_of_arenas() -> None:
+    def probe(mode: str) -> tuple[str, int]:
+        out = subprocess.run(
+            [sys.executable, "-c", _ARENA_PROBE, mode], capture_output=True, text=True, check=True
+        ).stdout.split()
+        return out[0], int(out[1])
+
+    capped, heaps_capped = probe("cap")
+    _, heaps_default = probe("default")
+    assert capped == "True"
+    assert heaps_capped <= 2, heaps_capped
+    assert heaps_default > 2, heaps_default

@@ -11,12 +11,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cocarry.controllers.whole_body import (
-    PlainMinkWholeBody,
     PoseVelocityTask,
     WholeBodyController,
     damping_factor,
     inverse_right_jacobian_so3,
 )
+from cocarry.controllers.whole_body_mink import PlainMinkWholeBody
 from cocarry.controllers.whole_body_params import WholeBodyParams
 from cocarry.scenes.robot import ROBOT_SCENE_XML, ArmServo, home_qpos, load_robot_model
 

@@ -9,6 +9,11 @@ MjData arenas of several MB for the session and for the telemetry's kinematics) 
 ≈ 0.3 MB (docs/session.md, "Memory"). :func:`pin_mmap_threshold` pins it, as the environment
 variable ``MALLOC_MMAP_THRESHOLD_`` would; elsewhere than glibc it does nothing.
 
+glibc also gives threads their own arenas (up to 8 per core), each keeping its free chunks
+among live ones; a demo's many threads (the web server's pool, websockets, the runner,
+telemetry, rerun's) fragment several of them. :func:`limit_malloc_arenas` caps their number,
+as ``MALLOC_ARENA_MAX`` would, for the threads started after it.
+
 rerun's Python SDK builds what telemetry logs as pyarrow arrays, which rerun's own threads free
 once written. pyarrow's default pool is its bundled mimalloc, which kept that memory: a soak
 grew by ≈ 1.6 MB per recording file (30-s files, 8 min; with the system allocator 0.4 MB).
@@ -28,6 +33,7 @@ __all__ = [
     "ARROW_POOL_ENV",
     "MMAP_THRESHOLD_BYTES",
     "arrow_pool_backend",
+    "limit_malloc_arenas",
     "pin_mmap_threshold",
     "prefer_system_arrow_pool",
 ]
@@ -39,11 +45,24 @@ MMAP_THRESHOLD_BYTES = 128 * 1024
 """glibc's own starting threshold [bytes], kept instead of raised."""
 
 _M_MMAP_THRESHOLD = -3
-"""``mallopt``'s parameter number (malloc.h)."""
+_M_ARENA_MAX = -8
+"""``mallopt``'s parameter numbers (malloc.h)."""
+
+MALLOC_ARENAS = 2
+"""Arenas the demo's threads share (:func:`limit_malloc_arenas`)."""
 
 
 def pin_mmap_threshold(threshold_bytes: int = MMAP_THRESHOLD_BYTES) -> bool:
     """Pin glibc's mmap threshold for this process; True if it was set (Linux with glibc)."""
+    return _mallopt(_M_MMAP_THRESHOLD, int(threshold_bytes))
+
+
+def limit_malloc_arenas(arenas: int = MALLOC_ARENAS) -> bool:
+    """Cap glibc's arenas for threads started from now on; True if set (Linux with glibc)."""
+    return _mallopt(_M_ARENA_MAX, int(arenas))
+
+
+def _mallopt(parameter: int, value: int) -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
@@ -53,7 +72,7 @@ def pin_mmap_threshold(threshold_bytes: int = MMAP_THRESHOLD_BYTES) -> bool:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, int(threshold_bytes)))
+    return bool(mallopt(parameter, value))
 
 
 def prefer_system_arrow_pool() -> bool:

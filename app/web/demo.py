@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, TextIO
 import viser
 
 from ..core import commands as cmd
-from ..core.memory import pin_mmap_threshold
+from ..core.memory import limit_malloc_arenas, pin_mmap_threshold
 from ..core.net import LOOPBACK_HOSTS
 from ..core.params import SessionParams
 from ..core.runner import SessionRunner
@@ -133,6 +133,7 @@ def start_demo(
             flush=True,
         )
     pin_mmap_threshold()  # a demo runs for hours and rebuilds worlds: docs/session.md
+    limit_malloc_arenas()  # before the server's threads start
     session = Session(params)
     pair = TwinPair(session)
     if twin is not None:

@@ -20,7 +20,8 @@ import daqp
 import mujoco
 import numpy as np
 
-from ....controllers.whole_body import PlainMinkWholeBody, WholeBodyController
+from ....controllers.whole_body import WholeBodyController
+from ....controllers.whole_body_mink import PlainMinkWholeBody
 from ....scenes.robot import ArmServo
 from ...core.session import Session
 from .config import BenchConfig

@@ -203,6 +203,11 @@ def _section_lines(report: dict[str, Any]) -> list[str]:
             f"import mujoco, numpy {startup['bare_import_s']:.2f} "
             f"(--help / bare import {startup['cli_help_over_bare_import']:.2f})"
         )
+    if "kernel_compile_s" in startup:
+        lines.append(
+            f"whole-body kernel (numba) warm-up in a fresh process [s]: empty cache (compile) "
+            f"{startup['kernel_compile_s']:.2f}, cached {startup['kernel_cached_s']:.2f}"
+        )
     chain = report.get("chain", {})
     if chain and "error" not in chain:
         lines.append(

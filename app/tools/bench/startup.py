@@ -1,5 +1,7 @@
 """Start-up cost of the command line: ``cocarry --help`` and ``cocarry trial --help`` against a
-bare ``python -c "import mujoco, numpy"`` (the floor any cocarry process pays).
+bare ``python -c "import mujoco, numpy"`` (the floor any cocarry process pays); and the
+whole-body kernel's compile (numba, :mod:`cocarry.controllers.whole_body_kernel`) in a process
+with an empty cache and with the cache it left (``NUMBA_CACHE_DIR``, a temporary folder).
 
 Each is a fresh subprocess of this interpreter (``sys.executable``), timed from outside (wall
 time, output discarded), the three run in turn and the order reversed every round, so a change
@@ -9,8 +11,10 @@ interpreter's environment when there is one, else ``python -m cocarry.app.cli``.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +26,9 @@ __all__ = ["BARE_IMPORT", "bench_startup", "cli_command"]
 BARE_IMPORT = "import mujoco, numpy"
 """The baseline: what every cocarry process imports anyway."""
 
+KERNEL_WARM_UP = "from cocarry.controllers.whole_body_kernel import warm_up; warm_up()"
+"""Compiles (empty cache) or loads (cached) every function of the whole-body kernel."""
+
 
 def cli_command(*args: str) -> list[str]:
     """The command line that runs ``cocarry ARGS`` with this interpreter: the environment's
@@ -32,14 +39,17 @@ def cli_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "cocarry.app.cli", *args]
 
 
-def wall_time_s(argv: list[str]) -> float:
-    """Wall time [s] of one run of ``argv`` (stdout and stderr discarded).
+def wall_time_s(argv: list[str], env: dict[str, str] | None = None) -> float:
+    """Wall time [s] of one run of ``argv`` (stdout and stderr discarded; ``env``: the
+    child's environment, default this one's).
 
     Raises:
         RuntimeError: It exited with a non-zero status.
     """
     t0 = time.perf_counter()
-    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, check=False)
+    done = subprocess.run(
+        argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, check=False, env=env
+    )
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         tail = done.stderr.decode(errors="replace").strip().splitlines()[-1:]
@@ -54,7 +64,8 @@ def bench_startup(repeats: int) -> dict[str, Any]:
     Returns:
         ``cli_help_s``, ``trial_help_s``, ``bare_import_s`` (medians [s]),
         ``cli_help_over_bare_import`` and ``trial_help_over_bare_import`` [-], ``n``
-        (runs each), ``samples`` (every run [s], by key) and ``cli`` (the command line).
+        (runs each), ``samples`` (every run [s], by key), ``cli`` (the command line), and
+        :func:`bench_kernel_compile`'s ``kernel_compile_s`` and ``kernel_cached_s`` [s].
     """
     if repeats < 1:
         raise ValueError(f"startup repeats must be >= 1, got {repeats}")
@@ -75,4 +86,17 @@ def bench_startup(repeats: int) -> dict[str, Any]:
     out["n"] = repeats
     out["samples"] = samples
     out["cli"] = " ".join(commands["cli_help_s"])
+    out.update(bench_kernel_compile(repeats))
     return out
+
+
+def bench_kernel_compile(repeats: int) -> dict[str, float]:
+    """Wall time [s] of a process that warms the whole-body kernel up with an empty numba
+    cache (``kernel_compile_s``: the first run on a machine) and the median of ``repeats``
+    with that cache filled (``kernel_cached_s``: every later process)."""
+    argv = [sys.executable, "-c", KERNEL_WARM_UP]
+    with tempfile.TemporaryDirectory(prefix="cocarry-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        cold = wall_time_s(argv, env)
+        cached = median_of([wall_time_s(argv, env) for _ in range(repeats)])
+    return {"kernel_compile_s": cold, "kernel_cached_s": cached}

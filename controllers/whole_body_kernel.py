@@ -1,0 +1,340 @@
+r"""The whole-body QP's per-step arithmetic as two compiled functions (numba, cached on disk).
+
+:class:`~.whole_body.WholeBodyController` with ``WholeBodyParams.kernel == "numba"`` calls
+
+* :func:`assemble_qp` after MuJoCo's kinematics and site Jacobian: the rotation rows of the
+  task Jacobian, the feed-forward, the manipulability and damping, the QP's ``H``, ``f`` and
+  its box bounds;
+* daqp on that QP (from Python, as on the Python path);
+* :func:`project_posture` on daqp's solution: the clip to the box, the null-space posture by
+  the Cholesky of :math:`J J^\top` with its round-off test, and the scale into the box.
+
+Each is the same sequence of floating-point steps as the Python path's numpy calls, written as
+loops, so the two paths agree to round-off (the order of a dot product's sums may differ:
+``tests/test_whole_body_kernel.py`` compares them per step and over a closed-loop trial). What
+stays in Python is what MuJoCo computes (kinematics, Jacobian, quaternion error), daqp, and the
+rare SVD fallback. Division follows IEEE as numpy does (``error_model="numpy"``), not
+Python's ZeroDivisionError. The first call compiles (seconds), later processes load the
+compiled code from numba's cache (``__pycache__`` beside this file, or ``NUMBA_CACHE_DIR``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["assemble_qp", "project_posture", "warm_up"]
+
+_NV = 9
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _cholesky_6(A: np.ndarray) -> bool:
+    """In-place lower Cholesky of a symmetric 6×6, step for step ``mju_cholFactor(A, 0)``:
+    True if it reached rank 6 (no negative pivot)."""
+    n = 6
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if s < 0.0:
+            return False
+        d = math.sqrt(s)
+        A[j, j] = d
+        inv = 1.0 / d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= A[i, k] * A[j, k]
+            A[i, j] = t * inv
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def assemble_qp(
+    J: np.ndarray,
+    jacr: np.ndarray,
+    error: np.ndarray,
+    xdot_ff: np.ndarray,
+    twist_d: np.ndarray,
+    q: np.ndarray,
+    consts: np.ndarray,
+    H: np.ndarray,
+    f: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    work6: np.ndarray,
+) -> tuple[float, float, bool]:
+    r"""The QP of one step from the site Jacobian and the pose error.
+
+    Args:
+        J: Task Jacobian, Shape (6, 9); rows 0-2 hold the site's point Jacobian on entry,
+            rows 3-5 are written (:math:`J_r^{-1}(\varphi)\,J_\omega`).
+        jacr: The site's angular Jacobian (world frame), Shape (3, 9).
+        error: e = [p_d - p; φ] [m, rad], Shape (6,).
+        xdot_ff: Written: [v_d; J_r^{-1}(φ)ᵀ ω_d], Shape (6,).
+        twist_d: [v_d; ω_d] [m/s, rad/s], Shape (6,).
+        q: Joint positions [m, rad], Shape (9,).
+        consts: Shape (56,): K (6), W1 (6), W2 (9), v_max (9), q_lower (9), q_upper (9),
+            then dt [s], the position-limit gain, w_0, k_min, k_max, 0 (3)
+            (:func:`pack_constants`).
+        H, f, lb, ub: Written: Hessian (9, 9), linear term (9,), bounds on Δq (9,) [m, rad].
+        work6: Scratch, Shape (6, 6).
+
+    Returns:
+        ``(w, k, feasible)``: manipulability, damping factor, whether lb <= ub.
+    """
+    K = consts[0:6]
+    w1 = consts[6:12]
+    w2 = consts[12:21]
+    vmax = consts[21:30]
+    q_lo = consts[30:39]
+    q_hi = consts[39:48]
+    dt = consts[48]
+    gain_q = consts[49]
+    w0 = consts[50]
+    k_min = consts[51]
+    k_max = consts[52]
+
+    # J_r^{-1}(φ) (inverse_right_jacobian_so3) and the rotation rows, the feed-forward.
+    x, y, z = error[3], error[4], error[5]
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-8:
+        c = 1.0 / 12.0 + theta2 / 720.0
+    else:
+        theta = math.sqrt(theta2)
+        c = 1.0 / theta2 - 1.0 / (2.0 * theta * math.tan(0.5 * theta))
+    R = work6[:3, :3]
+    R[0, 0] = 1.0 + c * (x * x - theta2)
+    R[1, 1] = 1.0 + c * (y * y - theta2)
+    R[2, 2] = 1.0 + c * (z * z - theta2)
+    R[0, 1] = -0.5 * z + c * x * y
+    R[1, 0] = 0.5 * z + c * x * y
+    R[0, 2] = 0.5 * y + c * x * z
+    R[2, 0] = -0.5 * y + c * x * z
+    R[1, 2] = -0.5 * x + c * y * z
+    R[2, 1] = 0.5 * x + c * y * z
+    for i in range(3):
+        for j in range(_NV):
+            J[3 + i, j] = R[i, 0] * jacr[0, j] + R[i, 1] * jacr[1, j] + R[i, 2] * jacr[2, j]
+        xdot_ff[i] = twist_d[i]
+        xdot_ff[3 + i] = R[0, i] * twist_d[3] + R[1, i] * twist_d[4] + R[2, i] * twist_d[5]
+
+    # w = sqrt(det(J_a J_aᵀ)), J_a = the arm's columns of [J_p; J_ω] (the site's own
+    # Jacobian), as the product of the Cholesky diagonal; k(w).
+    A = work6
+    for i in range(6):
+        for j in range(6):
+            s = 0.0
+            for m in range(3, _NV):
+                a_im = J[i, m] if i < 3 else jacr[i - 3, m]
+                a_jm = J[j, m] if j < 3 else jacr[j - 3, m]
+                s += a_im * a_jm
+            A[i, j] = s
+    if _cholesky_6(A):
+        w = 1.0
+        for i in range(6):
+            w *= A[i, i]
+    else:
+        w = 0.0
+    if w >= w0:
+        k = k_min
+    else:
+        r = 1.0 - w / w0
+        k = k_min + (k_max - k_min) * r * r
+
+    # H = Jᵀ W1 J + k² W2, f = -dt (ẋ_ff + K e)ᵀ W1 J.
+    kk = k * k
+    for a in range(_NV):
+        for b in range(_NV):
+            s = 0.0
+            for i in range(6):
+                s += J[i, a] * (w1[i] * J[i, b])
+            H[a, b] = s
+        H[a, a] += w2[a] * kk
+    for a in range(_NV):
+        s = 0.0
+        for i in range(6):
+            s += ((K[i] * error[i] + xdot_ff[i]) * -dt) * (w1[i] * J[i, a])
+        f[a] = s
+
+    # Box bounds on Δq: velocity limit ∩ configuration limit.
+    feasible = True
+    for a in range(_NV):
+        hi = min((q_hi[a] - q[a]) * gain_q, vmax[a] * dt)
+        lo = max((q_lo[a] - q[a]) * gain_q, -(vmax[a] * dt))
+        ub[a] = hi
+        lb[a] = lo
+        if lo > hi:
+            feasible = False
+    return w, k, feasible
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def project_posture(
+    x: np.ndarray,
+    J: np.ndarray,
+    q: np.ndarray,
+    consts: np.ndarray,
+    posture: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    qdot_task: np.ndarray,
+    qdot_null: np.ndarray,
+    qdot: np.ndarray,
+    work6: np.ndarray,
+) -> tuple[float, bool]:
+    r"""From daqp's Δq to q̇ = q̇_1 + s N q̇_0.
+
+    Args:
+        x: daqp's solution Δq [m, rad], Shape (9,).
+        J: Task Jacobian, Shape (6, 9).
+        q: Joint positions [m, rad], Shape (9,).
+        consts: :func:`pack_constants`'s array (dt at index 48).
+        posture: Shape (18,): q_def (9) [m, rad], then 2 γ W3 (9) [1/s].
+        lb, ub: Bounds on Δq [m, rad], Shape (9,).
+        qdot_task, qdot_null, qdot: Written: q̇_1, s N q̇_0 and their sum [m/s, rad/s].
+        work6: Scratch, Shape (6, 6).
+
+    Returns:
+        ``(s, needs_svd)``: the scale s, and True when the Cholesky route was not accurate
+        (J rank-deficient or ill-conditioned): ``qdot_null``/``qdot`` then hold only q̇_1 and
+        the caller projects by the SVD.
+    """
+    dt = consts[48]
+    for a in range(_NV):
+        qdot_task[a] = max(min(x[a], ub[a]), lb[a]) / dt
+    q0 = np.empty(_NV)
+    q0_max = 0.0
+    for a in range(_NV):
+        q0[a] = (posture[a] - q[a]) * posture[_NV + a]
+        q0_max = max(q0_max, abs(q0[a]))
+    for a in range(_NV):
+        qdot_null[a] = 0.0
+        qdot[a] = qdot_task[a]
+    if q0_max == 0.0:
+        return 1.0, False
+    A = work6
+    for i in range(6):
+        for j in range(6):
+            s = 0.0
+            for m in range(_NV):
+                s += J[i, m] * J[j, m]
+            A[i, j] = s
+    if not _cholesky_6(A):
+        return 1.0, True
+    # y = J q0; solve L Lᵀ x6 = y; n = q0 - Jᵀ x6.
+    y = np.empty(6)
+    for i in range(6):
+        s = 0.0
+        for m in range(_NV):
+            s += J[i, m] * q0[m]
+        y[i] = s
+    for i in range(6):
+        s = y[i]
+        for k in range(i):
+            s -= A[i, k] * y[k]
+        y[i] = s / A[i, i]
+    for i in range(5, -1, -1):
+        s = y[i]
+        for k in range(i + 1, 6):
+            s -= A[k, i] * y[k]
+        y[i] = s / A[i, i]
+    n = np.empty(_NV)
+    for a in range(_NV):
+        s = 0.0
+        for i in range(6):
+            s += y[i] * J[i, a]
+        n[a] = q0[a] - s
+    residual = 0.0
+    J_max = 0.0
+    for i in range(6):
+        s = 0.0
+        for m in range(_NV):
+            s += J[i, m] * n[m]
+            J_max = max(J_max, abs(J[i, m]))
+        residual = max(residual, abs(s))
+    if residual > 1e-12 * J_max * q0_max:
+        return 1.0, True
+    scale = 1.0
+    for a in range(_NV):
+        na, xa = n[a], qdot_task[a]
+        if na > 0.0:
+            room = ub[a] / dt - xa
+            if room < scale * na:
+                scale = max(room, 0.0) / na
+        elif na < 0.0:
+            room = lb[a] / dt - xa
+            if room > scale * na:
+                scale = min(room, 0.0) / na
+    for a in range(_NV):
+        qdot_null[a] = scale * n[a]
+        qdot[a] = qdot_task[a] + qdot_null[a]
+    return scale, False
+
+
+def pack_constants(
+    K: np.ndarray,
+    w1: np.ndarray,
+    w2: np.ndarray,
+    vmax: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    dt: float,
+    gain_q: float,
+    w0: float,
+    k_min: float,
+    k_max: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """The constants :func:`assemble_qp` reads, Shape (56,) (see its ``consts``)."""
+    c = np.zeros(56) if out is None else out
+    c[0:6], c[6:12], c[12:21], c[21:30] = K, w1, w2, vmax
+    c[30:39], c[39:48] = q_lower, q_upper
+    c[48:53] = dt, gain_q, w0, k_min, k_max
+    return c
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) both functions on a small problem."""
+    J = np.eye(6, _NV)
+    consts = pack_constants(
+        np.ones(6),
+        np.ones(6),
+        np.ones(_NV),
+        np.ones(_NV),
+        -np.ones(_NV),
+        np.ones(_NV),
+        0.002,
+        0.95,
+        0.04,
+        0.05,
+        1.0,
+    )
+    H, f, lb, ub, work = (
+        np.zeros((_NV, _NV)),
+        np.zeros(_NV),
+        np.zeros(_NV),
+        np.zeros(_NV),
+        np.zeros((6, 6)),
+    )
+    assemble_qp(
+        J,
+        np.zeros((3, _NV)),
+        np.zeros(6),
+        np.zeros(6),
+        np.zeros(6),
+        np.zeros(_NV),
+        consts,
+        H,
+        f,
+        lb,
+        ub,
+        work,
+    )
+    a, b, c = np.zeros(_NV), np.zeros(_NV), np.zeros(_NV)
+    project_posture(
+        np.zeros(_NV), J, np.zeros(_NV), consts, np.ones(2 * _NV), lb, ub, a, b, c, work
+    )

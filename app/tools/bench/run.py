@@ -37,8 +37,9 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
     * ``startup``: median wall times [s] of fresh processes, ``cli_help_s`` (``cocarry
       --help``), ``trial_help_s`` (``cocarry trial --help``), ``bare_import_s`` (``python -c
       "import mujoco, numpy"``), ``cli_help_over_bare_import``,
-      ``trial_help_over_bare_import``, ``n``, ``samples``, ``cli``, ``kernel_compile_s`` and
-      ``kernel_cached_s`` (the whole-body kernel's warm-up, empty and filled numba cache)
+      ``trial_help_over_bare_import``, ``n``, ``samples``, ``cli``, ``kernel_compile_s``,
+      ``kernel_cached_s`` (the whole-body kernel's warm-up, empty and filled numba cache) and
+      ``kernel_rss_mb`` (the memory it adds)
       (:mod:`.startup`).
     * ``presets.<preset>`` for rigid, partial, rope: stats entries ``full``
       (``Session.step``), ``mj_step`` (physics of one control period on a copy of the state),

@@ -93,10 +93,22 @@ def bench_startup(repeats: int) -> dict[str, Any]:
 def bench_kernel_compile(repeats: int) -> dict[str, float]:
     """Wall time [s] of a process that warms the whole-body kernel up with an empty numba
     cache (``kernel_compile_s``: the first run on a machine) and the median of ``repeats``
-    with that cache filled (``kernel_cached_s``: every later process)."""
+    with that cache filled (``kernel_cached_s``: every later process); and the memory the
+    kernel adds to a process (``kernel_rss_mb``: peak RSS of a cached warm-up minus that of the
+    bare import [MB]; numba brings LLVM)."""
     argv = [sys.executable, "-c", KERNEL_WARM_UP]
     with tempfile.TemporaryDirectory(prefix="cocarry-numba-") as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         cold = wall_time_s(argv, env)
         cached = median_of([wall_time_s(argv, env) for _ in range(repeats)])
-    return {"kernel_compile_s": cold, "kernel_cached_s": cached}
+        rss = peak_rss_mb(KERNEL_WARM_UP, env) - peak_rss_mb(BARE_IMPORT, env)
+    return {"kernel_compile_s": cold, "kernel_cached_s": cached, "kernel_rss_mb": rss}
+
+
+def peak_rss_mb(code: str, env: dict[str, str]) -> float:
+    """Peak RSS [MB] of a fresh interpreter that runs ``code`` (``ru_maxrss``, Linux: kB)."""
+    probe = f"{code}\nimport resource\nprint(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=env
+    )
+    return int(done.stdout.split()[-1]) / 1024.0

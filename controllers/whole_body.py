@@ -442,6 +442,7 @@ class WholeBodyController:
         self._consts = np.zeros(56)
         self._posture = np.concatenate([self.q_def, self._w3_2gamma])
         self._work6 = np.zeros((6, 6))
+        self._work9 = np.zeros((3, _NV))
         self._pack_constants()
         self._J_a = np.zeros((6, 6))
         self._J_a_p = self._J_a[:3]
@@ -610,6 +611,7 @@ class WholeBodyController:
             qdot_null,
             qdot,
             self._work6,
+            self._work9,
         )
         if needs_svd:
             qdot0 = np.subtract(self.q_def, q, out=self._tmp)

@@ -185,6 +185,7 @@ def project_posture(
     qdot_null: np.ndarray,
     qdot: np.ndarray,
     work6: np.ndarray,
+    work9: np.ndarray,
 ) -> tuple[float, bool]:
     r"""From daqp's Δq to q̇ = q̇_1 + s N q̇_0.
 
@@ -196,7 +197,7 @@ def project_posture(
         posture: Shape (18,): q_def (9) [m, rad], then 2 γ W3 (9) [1/s].
         lb, ub: Bounds on Δq [m, rad], Shape (9,).
         qdot_task, qdot_null, qdot: Written: q̇_1, s N q̇_0 and their sum [m/s, rad/s].
-        work6: Scratch, Shape (6, 6).
+        work6, work9: Scratch, Shapes (6, 6) and (3, 9) (nothing is allocated per call).
 
     Returns:
         ``(s, needs_svd)``: the scale s, and True when the Cholesky route was not accurate
@@ -206,7 +207,7 @@ def project_posture(
     dt = consts[48]
     for a in range(_NV):
         qdot_task[a] = max(min(x[a], ub[a]), lb[a]) / dt
-    q0 = np.empty(_NV)
+    q0, n, y = work9[0], work9[1], work9[2, :6]
     q0_max = 0.0
     for a in range(_NV):
         q0[a] = (posture[a] - q[a]) * posture[_NV + a]
@@ -226,7 +227,6 @@ def project_posture(
     if not _cholesky_6(A):
         return 1.0, True
     # y = J q0; solve L Lᵀ x6 = y; n = q0 - Jᵀ x6.
-    y = np.empty(6)
     for i in range(6):
         s = 0.0
         for m in range(_NV):
@@ -242,7 +242,6 @@ def project_posture(
         for k in range(i + 1, 6):
             s -= A[k, i] * y[k]
         y[i] = s / A[i, i]
-    n = np.empty(_NV)
     for a in range(_NV):
         s = 0.0
         for i in range(6):
@@ -336,5 +335,6 @@ def warm_up() -> None:
     )
     a, b, c = np.zeros(_NV), np.zeros(_NV), np.zeros(_NV)
     project_posture(
-        np.zeros(_NV), J, np.zeros(_NV), consts, np.ones(2 * _NV), lb, ub, a, b, c, work
-    )
+        np.zeros(_NV), J, np.zeros(_NV), consts, np.ones(2 * _NV), lb, ub, a, b, c, work,
+        np.zeros((3, _NV)),
+    )  # fmt: skip

@@ -108,7 +108,7 @@ def test_singular_configuration_takes_the_svd_route_in_both(
     task, null, total = np.zeros(9), np.zeros(9), np.zeros(9)
     _, needs_svd = kernel.project_posture(
         np.zeros(9), compiled._J, q, compiled._consts, compiled._posture, lb, ub, task, null,
-        total, np.zeros((6, 6)),
+        total, np.zeros((6, 6)), np.zeros((3, 9)),
     )  # fmt: skip
     assert needs_svd
 
@@ -144,3 +144,10 @@ def test_a_closed_loop_trial_is_the_same_on_both_paths() -> None:
 def test_the_kernel_choice_is_validated() -> None:
     with pytest.raises(ValueError, match="kernel must be one of numba, python, got 'cython'"):
         WholeBodyParams(kernel="cython")
+
+
+def test_warm_up_compiles_both_functions() -> None:
+    """What the bench times as the kernel's compile: both functions, with the signatures the
+    controller calls them with (a changed argument list fails here, not in the bench)."""
+    kernel.warm_up()
+    assert kernel.assemble_qp.signatures and kernel.project_posture.signatures  # type: ignore[attr-defined]

@@ -11,10 +11,10 @@ SCHEMA_VERSION = 1
 
 TARGETS = {
     "full_over_physics_qp": 2.0,
-    "full_over_peer": 1.0,
-    "rtf_rigid": 10.0,
-    "rtf_partial": 10.0,
-    "rtf_rope_n40": 4.0,
+    "full_over_peer": 0.5,
+    "rtf_rigid": 15.0,
+    "rtf_partial": 15.0,
+    "rtf_rope_n40": 6.0,
     "object_switch_ms": 200.0,
     "telemetry_ratio": 0.10,
     "twin_cpu_cores": 1.5,
@@ -22,8 +22,10 @@ TARGETS = {
     "cli_help_over_bare_import": 2.5,
 }
 """The issues' targets: ratios and cores are upper bounds, real-time factors lower bounds
-(twin mode: both worlds in real time at 500 Hz, 1 client, rerun recording, <= 1.5 cores;
-``cocarry --help`` at most 2.5 times a bare ``import mujoco, numpy``)."""
+(the speed issue: a step at most twice physics + QP and half mink's pipeline, RTF >= 15,
+>= 6 for a 40-segment rope; twin mode: both worlds in real time at 500 Hz, 1 client, rerun
+recording, <= 1.5 cores; ``cocarry --help`` at most 2.5 times a bare ``import mujoco,
+numpy``)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -160,8 +160,8 @@ def _per_step_table(report: dict[str, Any]) -> list[str]:
         lines.append(f"  presets: {presets['error']}")
     ratios = report.get("ratios", {})
     for key, label in (
-        ("full_over_physics_qp", "full / (mj_step + QP)  [<= 2.0]"),
-        ("full_over_peer", "full / peer  [<= 1.0]"),
+        ("full_over_physics_qp", f"full / (mj_step + QP)  [<= {TARGETS['full_over_physics_qp']}]"),
+        ("full_over_peer", f"full / peer  [<= {TARGETS['full_over_peer']}]"),
         ("full_over_peer_plain", "full / plain-mink peer"),
     ):
         vals = ratios.get(key, {})

@@ -435,9 +435,16 @@ class WholeBodyController:
         self._vdt = np.zeros(_NV)
         self._neg_vdt = np.zeros(_NV)
         self._kernel: _Kernel | None = None
+        self._kernel_dt_index = 0
         if self.params.kernel == "numba":
-            from .whole_body_kernel import assemble_qp, pack_constants, project_posture
+            from .whole_body_kernel import (
+                DT_INDEX,
+                assemble_qp,
+                pack_constants,
+                project_posture,
+            )
 
+            self._kernel_dt_index = DT_INDEX
             self._kernel = _Kernel(assemble_qp, project_posture, pack_constants)
         self._consts = np.zeros(56)
         self._posture = np.concatenate([self.q_def, self._w3_2gamma])
@@ -570,7 +577,7 @@ class WholeBodyController:
         kernel, task, consts = self._kernel, self.pose_task, self._consts
         assert kernel is not None
         task.update_error_from_data(self._cfg_data)
-        consts[48] = dt
+        consts[self._kernel_dt_index] = dt
         w, k, feasible = kernel.assemble_qp(
             self._J,
             task.jacr,

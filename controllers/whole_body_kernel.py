@@ -25,9 +25,11 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["assemble_qp", "project_posture", "warm_up"]
+__all__ = ["DT_INDEX", "assemble_qp", "pack_constants", "project_posture", "warm_up"]
 
 _NV = 9
+DT_INDEX = 48
+"""Where the control period dt [s] sits in :func:`pack_constants`'s array (set per step)."""
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -92,7 +94,7 @@ def assemble_qp(
     vmax = consts[21:30]
     q_lo = consts[30:39]
     q_hi = consts[39:48]
-    dt = consts[48]
+    dt = consts[DT_INDEX]
     gain_q = consts[49]
     w0 = consts[50]
     k_min = consts[51]
@@ -204,7 +206,7 @@ def project_posture(
         (J rank-deficient or ill-conditioned): ``qdot_null``/``qdot`` then hold only q̇_1 and
         the caller projects by the SVD.
     """
-    dt = consts[48]
+    dt = consts[DT_INDEX]
     for a in range(_NV):
         qdot_task[a] = max(min(x[a], ub[a]), lb[a]) / dt
     q0, n, y = work9[0], work9[1], work9[2, :6]
@@ -292,7 +294,7 @@ def pack_constants(
     c = np.zeros(56) if out is None else out
     c[0:6], c[6:12], c[12:21], c[21:30] = K, w1, w2, vmax
     c[30:39], c[39:48] = q_lower, q_upper
-    c[48:53] = dt, gain_q, w0, k_min, k_max
+    c[DT_INDEX : DT_INDEX + 5] = dt, gain_q, w0, k_min, k_max
     return c
 
 

@@ -218,3 +218,27 @@ def test_interactive_demo_steps_every_world_and_reports_its_cost(report: dict, t
     assert targets["interactive_twin.cpu_cores"]["limit"] == TARGETS["twin_cpu_cores"]
     assert targets["interactive_twin.rtf"]["kind"] == "min"
     assert f"twin admittance stepped {entry['steps']} of {entry['steps']}" in format_report(full)
+
+
+def test_real_time_factors_step_the_sessions_in_alternating_turns(monkeypatch) -> None:
+    """Every session runs the whole motion, ``RTF_BLOCK`` steps per turn, the order of the
+    turns reversed each round (so a drifting machine speed hits all sessions alike)."""
+    from cocarry.app.tools.bench import physics
+    from cocarry.app.tools.bench.motion import new_session
+
+    monkeypatch.setattr(physics, "RTF_BLOCK", 3)
+    sessions = [new_session("rigid", 0.05), new_session("rigid", 0.05)]
+    turns: list[int] = []
+    for i, s in enumerate(sessions):
+        step = s.step
+
+        def counted(step=step, i=i) -> None:
+            turns.append(i)
+            step()
+
+        monkeypatch.setattr(s, "step", counted)
+    start = [s.step_count for s in sessions]
+    rtfs = physics.real_time_factors(sessions, 8 * 0.002)
+    assert [s.step_count - k for s, k in zip(sessions, start, strict=True)] == [8, 8]
+    assert turns == [0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 1, 1]
+    assert all(wall > 0.0 and cpu > 0.0 for wall, cpu in rtfs)

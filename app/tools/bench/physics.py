@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -16,7 +17,7 @@ from .config import BenchConfig
 from .motion import GIZMO_EVERY, drive, hand_target
 from .stats import stats
 
-__all__ = ["bench_chain", "bench_switches", "real_time_factor", "rope"]
+__all__ = ["RTF_BLOCK", "bench_chain", "bench_switches", "real_time_factors", "rope"]
 
 
 def rope(n_segments: int) -> ObjectParams:
@@ -24,19 +25,36 @@ def rope(n_segments: int) -> ObjectParams:
     return dataclasses.replace(object_preset("rope"), n_segments=n_segments)
 
 
-def real_time_factor(session: Session, sim_s: float) -> tuple[float, float]:
-    """Headless real-time factor over ``sim_s`` [s] of the scripted motion: simulated / wall
-    time, and simulated / CPU time of this thread (what one free core would give)."""
-    p0 = session.world.human_hand_pos()
-    n = round(sim_s / session.control_dt_s)
-    k0 = session.step_count
-    t0, c0 = time.perf_counter(), time.thread_time()
-    for k in range(n):
-        drive(session, p0, k0 + k)
-        session.step()
-    wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
-    sim = n * session.control_dt_s
-    return sim / wall, sim / max(cpu, 1e-9)
+RTF_BLOCK = 50
+"""Control steps per turn when :func:`real_time_factors` steps several sessions."""
+
+
+def real_time_factors(sessions: Sequence[Session], sim_s: float) -> list[tuple[float, float]]:
+    """Headless real-time factor of each session over ``sim_s`` [s] of the scripted motion:
+    simulated / wall time, and simulated / CPU time of this thread (what one free core would
+    give).
+
+    The sessions take turns, :data:`RTF_BLOCK` steps each, the order alternating: a shared
+    machine's speed drifts by tens of percent within seconds, and sessions timed one after
+    the other would compare the drift, not the sessions.
+    """
+    n = round(sim_s / sessions[0].control_dt_s)
+    p0 = [s.world.human_hand_pos() for s in sessions]
+    k0 = [s.step_count for s in sessions]
+    wall = [0.0] * len(sessions)
+    cpu = [0.0] * len(sessions)
+    for turn, start in enumerate(range(0, n, RTF_BLOCK)):
+        order = range(len(sessions)) if turn % 2 == 0 else reversed(range(len(sessions)))
+        for i in order:
+            session = sessions[i]
+            t0, c0 = time.perf_counter(), time.thread_time()
+            for k in range(start, min(start + RTF_BLOCK, n)):
+                drive(session, p0[i], k0[i] + k)
+                session.step()
+            wall[i] += time.perf_counter() - t0
+            cpu[i] += time.thread_time() - c0
+    sim = n * sessions[0].control_dt_s
+    return [(sim / w, sim / max(c, 1e-9)) for w, c in zip(wall, cpu, strict=True)]
 
 
 def bench_chain(n_segments: int, steps: int, warmup: int) -> dict[str, float]:

@@ -180,7 +180,7 @@ def _per_step_table(report: dict[str, Any]) -> list[str]:
     )
     rtf_fresh = rtf.get("fresh", {})
     lines.append(
-        f"{'  same on a new session (wall)':<{_W0}s}"
+        f"{'  a new session, in turns (wall)':<{_W0}s}"
         + "".join(f"{rtf_fresh.get(n, math.nan):>18.1f}" for n in names)
     )
     lines.append(

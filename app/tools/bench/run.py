@@ -19,7 +19,7 @@ from ...core.session import Session
 from .config import SCHEMA_VERSION, BenchConfig
 from .control import bench_preset
 from .motion import new_session
-from .physics import bench_chain, bench_switches, real_time_factor, rope
+from .physics import bench_chain, bench_switches, real_time_factors, rope
 from .report import add_ratios_and_targets
 from .startup import bench_startup
 
@@ -55,7 +55,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
       (simulated / wall time); ``rtf.cpu.<same keys>``: simulated / CPU time of the stepping
       thread (the wall figure on a free core; on a loaded machine the wall one is lower);
       ``rtf.fresh.<preset>``: the wall figure of a new session (the others reuse the
-      per-preset section's sessions: the two agree when reuse costs nothing);
+      per-preset section's sessions), stepped in turns with the reused one
+      (:func:`~.physics.real_time_factors`): the two agree when reuse costs nothing;
       ``rtf.rope_n40_nq``.
     * ``switch``: stats ``object_preset`` (rigid/partial/rope, a runtime parameter change),
       ``object_preset_max_us``, ``controller`` (aci <-> admittance), ``object_rebuild``
@@ -150,20 +151,18 @@ class _Sections:
 
     def rtfs(self) -> dict[str, Any]:
         sim_s = self.cfg.rtf_sim_s
-        out: dict[str, Any] = {"cpu": {}}
+        out: dict[str, Any] = {"cpu": {}, "fresh": {}}
         for preset in PRESET_NAMES:
-            self.say(f"real-time factor: {preset}")
-            out[preset], out["cpu"][preset] = real_time_factor(self._session(preset), sim_s)
-        out["fresh"] = {}
-        for preset in PRESET_NAMES:
-            self.say(f"real-time factor: {preset}, a new session")
+            self.say(f"real-time factor: {preset}, reused and new session in turns")
             fresh = new_session(preset, self.cfg.settle_s)
-            out["fresh"][preset], _ = real_time_factor(fresh, sim_s)
+            reused, new = real_time_factors([self._session(preset), fresh], sim_s)
+            out[preset], out["cpu"][preset] = reused
+            out["fresh"][preset] = new[0]
         self.say("real-time factor: rope with 40 segments")
         rope40 = self._session("rope")
         rope40.submit(cmd.SetObject(rope(40)))
         rope40.step()
-        out["rope_n40"], out["cpu"]["rope_n40"] = real_time_factor(rope40, sim_s)
+        [(out["rope_n40"], out["cpu"]["rope_n40"])] = real_time_factors([rope40], sim_s)
         out["rope_n40_nq"] = int(rope40.model.nq)
         return out
 

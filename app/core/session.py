@@ -44,7 +44,8 @@ from .journal import CommandJournal
 from .notices import CHANGE_NOTICE_WINDOW_S, ChangeNotices
 from .params import SessionParams
 from .snapshot import Snapshot
-from .steplog import COLUMN, StepLog
+from .steplog import StepLog
+from .steprecord import StepRecorder, contiguous_view
 from .tare import RuntimeTare
 from .watchdog import AutoReset, DivergenceWatch
 
@@ -52,40 +53,6 @@ __all__ = ["Session"]
 
 _SAFETY_CODE = {"ok": 0.0, "clamped": 1.0, "protective_stop": 2.0, "qp_failed": 3.0}
 _STOP_STATES = ("protective_stop", "qp_failed")
-
-
-_ZERO3 = np.zeros(3)
-_ZERO3.flags.writeable = False
-_RECORD_LAYOUT = (
-    ("step", 1), ("t", 1), ("alpha", 1), ("f_x", 3), ("v_adm_x", 3), ("v_h_x", 3), ("v_d_x", 3),
-    ("x_d_x", 3), ("x_ee_x", 3), ("base_x", 3), ("hand_x", 3), ("target_x", 3),
-    ("human_f_x", 3), ("marker_robot_x", 3), ("marker_human_x", 3), ("qp_ok", 1),
-    ("safety", 1), ("qdot_0", 9),
-)  # fmt: skip
-"""The order in which :meth:`Session._record` concatenates a row (first channel, size)."""
-
-
-def _check_record_layout() -> None:
-    offset = 0
-    for name, size in _RECORD_LAYOUT:
-        if COLUMN[name] != offset:
-            raise RuntimeError(f"Session._record writes {name!r} at {offset}, the log has it at "
-                               f"{COLUMN[name]}: update _RECORD_LAYOUT and _record")  # fmt: skip
-        offset += size
-    if offset != len(COLUMN):
-        raise RuntimeError(f"Session._record writes {offset} channels, the log has {len(COLUMN)}")
-
-
-_check_record_layout()
-
-
-def _index(adr: np.ndarray) -> slice | np.ndarray:
-    """``adr`` as a slice when it is a contiguous ascending run (a slice gives a view and
-    indexes ≈ 5x faster than the index array), else the array itself."""
-    a = np.asarray(adr, dtype=int)
-    if a.size and np.array_equal(a, np.arange(a[0], a[0] + a.size)):
-        return slice(int(a[0]), int(a[0]) + a.size)
-    return a
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -99,12 +66,11 @@ def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 + 1e-5 * abs(b)
 
 
-def _view(base: np.ndarray, adr: np.ndarray, what: str) -> np.ndarray:
-    """A live view ``base[adr]``; ``adr`` must be a contiguous run (fancy indexing copies)."""
-    index = _index(adr)
-    if not isinstance(index, slice):
-        raise ValueError(f"{what} must be contiguous in the world model, got {list(adr)}")
-    return base[index]
+def _step_kernel() -> Any:
+    """The compiled step functions (imported only when chosen: numba loads LLVM)."""
+    from . import step_kernel
+
+    return step_kernel
 
 
 class Session:
@@ -164,6 +130,8 @@ class Session:
         self._qdot = np.zeros(9)
         """The safe whole-body command of the last step [m/s, rad/s], Shape (9,), in place."""
         self._arm_dq = np.zeros(6)  # scratch of the arm set-points [rad]
+        self._kernel = _step_kernel() if p.whole_body.kernel == "numba" else None
+        """The compiled set-points and step record (:mod:`.step_kernel`), or None (numpy)."""
         self._bind_world()
         self.reset(count=False)
 
@@ -207,7 +175,9 @@ class Session:
             for i in range(3, 9)
         ]
         self._arm_range = self.model.jnt_range[arm_joints].copy()
-        self._watch = DivergenceWatch(self.data, self.params.divergence_speed)
+        self._watch = DivergenceWatch(
+            self.data, self.params.divergence_speed, compiled=self._kernel is not None
+        )
         self._bind_step_views()
 
     def _bind_step_views(self) -> None:
@@ -217,37 +187,20 @@ class Session:
         ≈ 0.2-1 µs; the step reads a dozen of them, so it keeps views of the data's memory.
         """
         d, ids, human = self.data, self.ids, self.world.human
-        self._v_robot_q = _view(d.qpos, ids.robot_qpos_adr, "the robot's qpos")
-        self._v_base_q = self._v_robot_q[:3]
+        self._v_robot_q = contiguous_view(d.qpos, ids.robot_qpos_adr, "the robot's qpos")
         self._v_arm_q = self._v_robot_q[3:]
         a = ids.ft_force_adr
         self._v_ft_force = d.sensordata[a : a + 3]
         self._v_R_world_ft = d.site_xmat[ids.site_ft]
-        self._v_hand = _view(d.qpos, human.qpos_adr, "the human hand's qpos")
-        self._v_target = _view(d.ctrl, human.actuators, "the human arm's actuators")
-        self._v_arm_force = _view(d.actuator_force, human.actuators, "the human arm's actuators")
-        self._v_x_ee = d.site_xpos[ids.site_ee]
-        self._v_marker_robot = d.site_xpos[ids.site_marker_robot]
-        self._v_marker_human = d.site_xpos[ids.site_marker_human]
+        self._v_hand = contiguous_view(d.qpos, human.qpos_adr, "the human hand's qpos")
+        self._v_target = contiguous_view(d.ctrl, human.actuators, "the human arm's actuators")
         self._v_ghost = d.mocap_pos[human.mocap_id]
-        self._v_base_ctrl = _view(d.ctrl, self._robot_act[:3], "the base's actuators")
-        self._v_arm_ctrl = _view(d.ctrl, self._robot_act[3:], "the arm's actuators")
+        self._v_base_ctrl = contiguous_view(d.ctrl, self._robot_act[:3], "the base's actuators")
+        self._v_arm_ctrl = contiguous_view(d.ctrl, self._robot_act[3:], "the arm's actuators")
         self._arm_lo = self._arm_range[:, 0].copy()
         self._arm_hi = self._arm_range[:, 1].copy()
         self._servo_kv_kp = self.servo.kv / self.servo.kp
-        self._bind_record_parts()
-
-    def _bind_record_parts(self) -> None:
-        """The groups :meth:`_record` concatenates into ``log.row[3:]``, in ``_RECORD_LAYOUT``
-        order: live views of ``data`` and the session's own buffers; the slots of the
-        reference's arrays (new each step) and of ``F_H`` are filled per step."""
-        self._record_flags = np.zeros(2)  # qp_ok, safety code
-        self._record_parts: list[np.ndarray] = [
-            _ZERO3, _ZERO3, _ZERO3, _ZERO3, self._v_x_ee,  # F_H, v_adm, v_h, v_d, x_d
-            self._v_x_ee, self._v_base_q, self._v_hand, self._v_target, self._v_arm_force,
-            self._v_marker_robot, self._v_marker_human, self._record_flags, self._qdot,
-        ]  # fmt: skip
-        self._record_tail = self.log.row[3:]
+        self._recorder = StepRecorder(self.log, d, ids, human, self._qdot, self._kernel)
 
     def reset(self, count: bool = True) -> None:
         """Home state, object re-grasped, settled and tared; controllers restarted.
@@ -536,6 +489,12 @@ class Session:
     def _set_points(self, qdot: np.ndarray, dt: float) -> None:
         """Actuator set-points for the whole-body command ``qdot`` [m/s, rad/s], Shape (9,),
         over ``dt`` [s]: base velocities, and the arm servos' ``q_des`` integrated (in place)."""
+        if self._kernel is not None:
+            self._kernel.set_points(
+                qdot, dt, self._v_arm_q, self._q_des, self._arm_lo, self._arm_hi,
+                self._servo_kv_kp, self._v_base_ctrl, self._v_arm_ctrl,
+            )  # fmt: skip
+            return
         self._v_base_ctrl[:] = qdot[:3]
         q_arm = self._v_arm_q
         qdot_arm = qdot[3:]
@@ -577,28 +536,10 @@ class Session:
             )
 
     def _record(self) -> None:
-        # One concatenate of the bound groups into row[3:], in CHANNELS order (checked by
-        # _RECORD_LAYOUT at import); a slice assignment per channel group cost ≈ 20 µs per
-        # step, a concatenate of a new tuple with lists ≈ 7 µs, this ≈ 3 µs.
-        ref = self._ref
-        parts = self._record_parts
-        parts[0] = self._f_h
-        if ref is not None:
-            parts[1], parts[2], parts[3], parts[4] = ref.v_adm, ref.v_h, ref.v_d, ref.p_world_d
-            alpha = ref.alpha
-        else:
-            parts[1] = parts[2] = parts[3] = _ZERO3
-            parts[4] = self._v_x_ee
-            alpha = 0.0
-        flags = self._record_flags
-        flags[0] = self._qp_ok
-        flags[1] = _SAFETY_CODE.get(self._safety_state, 0.0)
-        np.concatenate(parts, out=self._record_tail)
-        row = self.log.row
-        row[0] = self.step_count
-        row[1] = self.data.time
-        row[2] = alpha
-        self.log.commit()
+        self._recorder.record(
+            self.step_count, self._f_h, self._ref, self._qp_ok,
+            _SAFETY_CODE.get(self._safety_state, 0.0),
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ readers
     def latest(self) -> Snapshot:

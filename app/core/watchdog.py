@@ -25,16 +25,24 @@ class DivergenceWatch:
         data: The world's data; the watch keeps live views of ``qpos``, ``qvel`` and the
             warning counters.
         speed_limit: Bound on every ``|qvel|`` [m/s, rad/s].
+        compiled: Run the per-step checks in :func:`.step_kernel.check_state` (numba) instead
+            of numpy calls; the same tests.
     """
 
-    def __init__(self, data: mujoco.MjData, speed_limit: float) -> None:
+    def __init__(self, data: mujoco.MjData, speed_limit: float, compiled: bool = False) -> None:
         self.speed_limit = speed_limit
         self._qpos, self._qvel = data.qpos, data.qvel
         # A live int32 view of every warning counter: iterating ``data.warning`` builds
         # wrappers (≈ 250 µs per step here), each ``data.warning[i].number`` costs ≈ 1.5 µs.
         self._warn_number = data.warning.number
         self._abs_qvel = np.zeros(data.qvel.size)
+        self._check_state = None
+        if compiled:
+            from .step_kernel import check_state
+
+            self._check_state = check_state
         self._warn0 = self.warning_counts()
+        self._warn0_array = np.array(self._warn0, dtype=self._warn_number.dtype)
 
     def warning_counts(self) -> list[int]:
         """MuJoCo's warning counters (``data.warning[i].number``), one per warning type."""
@@ -43,9 +51,28 @@ class DivergenceWatch:
     def rebase(self) -> None:
         """Count MuJoCo's warnings from now on (after a reset's settling)."""
         self._warn0 = self.warning_counts()
+        self._warn0_array[:] = self._warn0
 
     def diverged(self) -> str | None:
         """Why the physics diverged (``"physics diverged (…)"``), or None; every control period."""
+        if self._check_state is not None:
+            finite, vmax, new_warning = self._check_state(
+                self._qpos, self._qvel, self._warn_number, self._warn0_array, self.speed_limit
+            )
+        else:
+            finite, vmax, new_warning = self._checks()
+        if finite and vmax <= self.speed_limit and not new_warning:
+            return None
+        new = np.array(self.warning_counts()) - np.array(self._warn0)
+        names = [mujoco.mjtWarning(i).name for i in np.flatnonzero(new > 0)]
+        if not (finite and math.isfinite(vmax)):
+            names.append("non-finite state")
+        elif vmax > self.speed_limit:
+            names.append(f"joint speed {vmax:.3g} > {self.speed_limit:g}")
+        return f"physics diverged ({', '.join(names)})"
+
+    def _checks(self) -> tuple[bool, float, bool]:
+        """``(finite, vmax, new_warning)`` as :func:`.step_kernel.check_state`, by numpy."""
         warn = self._warn_number.tolist()
         # q·q is finite iff every element is (barring |q| > 1e154, diverged anyway), and
         # q̇·q̇ <= v² bounds every |q̇_i| by v (one BLAS dot each, ≈ 2x cheaper than a ufunc
@@ -58,19 +85,10 @@ class DivergenceWatch:
         else:
             vmax = float(np.maximum.reduce(np.abs(qvel, out=self._abs_qvel)))
         finite = math.isfinite(self._qpos.dot(self._qpos))
-        bad = not (finite and vmax <= lim)
         new_warning = warn != self._warn0 and any(
             n > n0 for n, n0 in zip(warn, self._warn0, strict=True)
         )
-        if not (bad or new_warning):
-            return None
-        new = np.array(warn) - np.array(self._warn0)
-        names = [mujoco.mjtWarning(i).name for i in np.flatnonzero(new > 0)]
-        if not (finite and math.isfinite(vmax)):
-            names.append("non-finite state")
-        elif vmax > lim:
-            names.append(f"joint speed {vmax:.3g} > {lim:g}")
-        return f"physics diverged ({', '.join(names)})"
+        return finite, vmax, new_warning
 
     def settled_ok(self) -> bool:
         """Finite, within the speed bound and no new MuJoCo warning since :meth:`rebase`

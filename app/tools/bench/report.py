@@ -205,7 +205,7 @@ def _section_lines(report: dict[str, Any]) -> list[str]:
         )
     if "kernel_compile_s" in startup:
         lines.append(
-            f"whole-body kernel (numba) warm-up in a fresh process [s]: empty cache (compile) "
+            f"compiled kernels (numba) warm-up in a fresh process [s]: empty cache (compile) "
             f"{startup['kernel_compile_s']:.2f}, cached {startup['kernel_cached_s']:.2f}; "
             f"memory it adds (peak RSS) {startup['kernel_rss_mb']:.0f} MB"
         )

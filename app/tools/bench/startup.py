@@ -26,8 +26,12 @@ __all__ = ["BARE_IMPORT", "bench_startup", "cli_command"]
 BARE_IMPORT = "import mujoco, numpy"
 """The baseline: what every cocarry process imports anyway."""
 
-KERNEL_WARM_UP = "from cocarry.controllers.whole_body_kernel import warm_up; warm_up()"
-"""Compiles (empty cache) or loads (cached) every function of the whole-body kernel."""
+KERNEL_WARM_UP = (
+    "from cocarry.controllers import whole_body_kernel; whole_body_kernel.warm_up(); "
+    "from cocarry.app.core import step_kernel; step_kernel.warm_up()"
+)
+"""Compiles (empty cache) or loads (cached) every compiled function of the step: the
+whole-body kernel's and the session's (:mod:`cocarry.app.core.step_kernel`)."""
 
 
 def cli_command(*args: str) -> list[str]:

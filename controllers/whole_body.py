@@ -36,6 +36,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from .kernels import check_kernel
 from .whole_body_params import ARM_JOINT_NAMES, ROBOT_DOF, WholeBodyParams
 
 __all__ = [
@@ -364,6 +365,7 @@ class WholeBodyController:
         model: mujoco.MjModel,
         q_def: npt.ArrayLike,
         params: WholeBodyParams | None = None,
+        kernel: str = "numba",
     ):
         """Set up the controller.
 
@@ -373,7 +375,12 @@ class WholeBodyController:
             q_def: Default posture of the secondary task [m, rad], Shape (9,), within the
                 joint ranges.
             params: Gains, weights, limits; paper defaults if None.
+            kernel: Who does the per-step arithmetic (:data:`.kernels.KERNELS`): ``numba``
+                (:mod:`.whole_body_kernel`) or ``python`` (numpy calls, the reference); the
+                same q̇ to round-off.
         """
+        check_kernel(kernel)
+        self.kernel = kernel
         self.params = WholeBodyParams() if params is None else params
         self.model = model
         self.q_def = check_robot_model(model, q_def)
@@ -436,7 +443,7 @@ class WholeBodyController:
         self._neg_vdt = np.zeros(_NV)
         self._kernel: _Kernel | None = None
         self._kernel_dt_index = 0
-        if self.params.kernel == "numba":
+        if kernel == "numba":
             from .whole_body_kernel import (
                 DT_INDEX,
                 assemble_qp,

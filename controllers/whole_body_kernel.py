@@ -1,6 +1,6 @@
 r"""The whole-body QP's per-step arithmetic as two compiled functions (numba, cached on disk).
 
-:class:`~.whole_body.WholeBodyController` with ``WholeBodyParams.kernel == "numba"`` calls
+:class:`~.whole_body.WholeBodyController` built with ``kernel="numba"`` calls
 
 * :func:`assemble_qp` after MuJoCo's kinematics and site Jacobian: the rotation rows of the
   task Jacobian, the feed-forward, the manipulability and damping, the QP's ``H``, ``f`` and

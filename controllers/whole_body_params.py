@@ -15,10 +15,7 @@ import numpy as np
 
 from .safety import UR16E_MAX_JOINT_SPEED_RAD_S
 
-__all__ = ["ARM_JOINT_NAMES", "KERNELS", "ROBOT_DOF", "WholeBodyParams"]
-
-KERNELS = ("numba", "python")
-"""Implementations of the whole-body controller's per-step arithmetic (``kernel``)."""
+__all__ = ["ARM_JOINT_NAMES", "ROBOT_DOF", "WholeBodyParams"]
 
 ROBOT_DOF = 9
 """Degrees of freedom of the robot (qpos = qvel order): ``base_x``, ``base_y``, ``base_yaw``,
@@ -76,9 +73,6 @@ class WholeBodyParams:
             Default 1e-12 (daqp's own 1e-6 lets a bound that is ~0 at a joint limit be crossed
             by up to 1e-6 / dt); the solution is also clipped to the box.
         site_name: The end-effector site the primary task controls. Default "ee".
-        kernel: Who does the per-step arithmetic: ``numba`` (:mod:`.whole_body_kernel`,
-            compiled and cached on disk) or ``python`` (numpy calls, the readable reference);
-            both give the same q̇ to round-off. Default "numba".
     """
 
     task_gain: tuple[float, ...] | float = (1.0, 1.0, 1.0, 0.1, 0.1, 0.1)
@@ -96,7 +90,6 @@ class WholeBodyParams:
     null_space_rcond: float = 1e-9
     qp_primal_tol: float = 1e-12
     site_name: str = "ee"
-    kernel: str = "numba"
 
     def __post_init__(self) -> None:
         def put(name: str, n: int, unit: str, allow_zero: bool = False) -> None:
@@ -137,8 +130,6 @@ class WholeBodyParams:
             raise ValueError(f"qp_primal_tol must be in (0, 1e-6], got {self.qp_primal_tol}")
         if not isinstance(self.site_name, str) or not self.site_name:
             raise ValueError(f"site_name must be a non-empty site name, got {self.site_name!r}")
-        if self.kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r}")
 
     def velocity_limits(self) -> dict[str, float]:
         """Joint name → |q̇| bound [m/s or rad/s], in the form mink's ``VelocityLimit`` takes."""

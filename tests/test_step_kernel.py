@@ -4,7 +4,6 @@ closed-loop run of the session."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import mujoco
@@ -21,9 +20,7 @@ from cocarry.scenes.world import World
 
 
 def _session(fast_params: FastParams, kernel: str, **overrides: object) -> Session:
-    p = fast_params(object="partial", **overrides)
-    whole_body = dataclasses.replace(p.whole_body, kernel=kernel)
-    return Session(dataclasses.replace(p, whole_body=whole_body))
+    return Session(fast_params(object="partial", kernel=kernel, **overrides))
 
 
 def test_a_session_logs_the_same_rows_with_either_kernel(fast_params: FastParams) -> None:

@@ -3,8 +3,6 @@ loop, the same q̇ to round-off (``WholeBodyParams.kernel``)."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import mujoco
 import numpy as np
 import pytest
@@ -36,8 +34,8 @@ def _pair(
     model: mujoco.MjModel, q_def: np.ndarray, **params: object
 ) -> tuple[WholeBodyController, WholeBodyController]:
     base = WholeBodyParams(**params)  # type: ignore[arg-type]
-    compiled = WholeBodyController(model, q_def, dataclasses.replace(base, kernel="numba"))
-    python = WholeBodyController(model, q_def, dataclasses.replace(base, kernel="python"))
+    compiled = WholeBodyController(model, q_def, base, kernel="numba")
+    python = WholeBodyController(model, q_def, base, kernel="python")
     return compiled, python
 
 
@@ -128,7 +126,7 @@ def test_a_closed_loop_trial_is_the_same_on_both_paths() -> None:
     every step within the tolerance, and the same metrics."""
     results = {}
     for name in ("numba", "python"):
-        params = SessionParams(whole_body=WholeBodyParams(kernel=name))
+        params = SessionParams(kernel=name)
         results[name] = run_trial(
             "partial", "aci", 3, 1, path=PathParams().scaled(0.3), session_params=params
         )
@@ -141,9 +139,11 @@ def test_a_closed_loop_trial_is_the_same_on_both_paths() -> None:
             assert value == pytest.approx(b.metrics[key], abs=TOLERANCE), key
 
 
-def test_the_kernel_choice_is_validated() -> None:
+def test_the_kernel_choice_is_validated(model: mujoco.MjModel, q_def: np.ndarray) -> None:
     with pytest.raises(ValueError, match="kernel must be one of numba, python, got 'cython'"):
-        WholeBodyParams(kernel="cython")
+        WholeBodyController(model, q_def, kernel="cython")
+    with pytest.raises(ValueError, match="kernel must be one of numba, python, got 'c'"):
+        SessionParams(kernel="c")
 
 
 def test_warm_up_compiles_both_functions() -> None:

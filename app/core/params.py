@@ -10,6 +10,7 @@ from typing import Annotated
 import tyro
 
 from ...controllers.aci import CONTROLLER_NAMES, ControllerParams
+from ...controllers.kernels import check_kernel
 from ...controllers.safety import SafetyParams
 from ...controllers.whole_body_params import WholeBodyParams
 from ...controllers.wrench import WrenchParams
@@ -64,6 +65,9 @@ class SessionParams:
         divergence_speed: Bound on every joint speed ``|qvel|`` [m/s, rad/s] above which the
             physics counts as diverged (reset): well above what wild drags reach, well below
             what a huge force gives in one step (the speeds measured: docs/session.md).
+        kernel: Who does the control step's arithmetic: ``numba`` (compiled, cached on disk)
+            or ``python`` (numpy calls, the readable reference); the same results to
+            round-off. One switch for every law of the step (docs/control.md).
     """
 
     object: Annotated[str, tyro.conf.arg(prefix_name=False, metavar="{rigid,partial,rope}")] = (
@@ -82,8 +86,10 @@ class SessionParams:
     mocap: MocapParams = dataclasses.field(default_factory=MocapParams)
     workspace: WorkspaceBox = dataclasses.field(default_factory=WorkspaceBox)
     divergence_speed: float = 1000.0
+    kernel: Annotated[str, tyro.conf.arg(metavar="{numba,python}")] = "numba"
 
     def __post_init__(self) -> None:
+        check_kernel(self.kernel)
         check_object(self.object)
         check_controller(self.controller)
         if not (0.0005 <= self.control_dt_s <= 0.02):

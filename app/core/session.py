@@ -130,7 +130,7 @@ class Session:
         self._qdot = np.zeros(9)
         """The safe whole-body command of the last step [m/s, rad/s], Shape (9,), in place."""
         self._arm_dq = np.zeros(6)  # scratch of the arm set-points [rad]
-        self._kernel = _step_kernel() if p.whole_body.kernel == "numba" else None
+        self._kernel = _step_kernel() if p.kernel == "numba" else None
         """The compiled set-points and step record (:mod:`.step_kernel`), or None (numpy)."""
         self._bind_world()
         self.reset(count=False)
@@ -139,7 +139,7 @@ class Session:
     def _build_control(self) -> None:
         """The control laws with the start parameters (constructor, :meth:`_restore_start`)."""
         p = self.params
-        self.wbc = WholeBodyController(self.robot_model, self._q_def, p.whole_body)
+        self.wbc = WholeBodyController(self.robot_model, self._q_def, p.whole_body, p.kernel)
         self.safety = SafetyMonitor(p.safety)
         self.mocap = MocapSensor(p.mocap)
         self.controller: CollaborativeController = make_controller(

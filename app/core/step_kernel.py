@@ -1,6 +1,6 @@
 r"""The session's per-step bookkeeping as compiled functions (numba, cached on disk).
 
-With ``WholeBodyParams.kernel == "numba"`` :class:`~.session.Session` calls
+With ``SessionParams.kernel == "numba"`` :class:`~.session.Session` calls
 
 * :func:`set_points` after the safety monitor: the base's velocity set-points and the arm
   servos' integrated ``q_des`` (anti wind-up, joint range) and ``ctrl``;

@@ -86,7 +86,7 @@ class _Replay:
         wb_params = session.params.whole_body
         dt = session.control_dt_s
         return _Replay(
-            wbc=WholeBodyController(robot, q_def, wb_params),
+            wbc=WholeBodyController(robot, q_def, wb_params, session.params.kernel),
             plain=PlainMinkWholeBody(robot, q_def, wb_params),
             peer=MinkExamplePeer(robot, q_def, wb_params),
             wrench=copy.deepcopy(session.wrench),

@@ -20,13 +20,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from .admittance import Admittance, AdmittanceParams
-from .reference import ReferenceGenerator, ReferenceParams
+from .admittance import Admittance, AdmittanceParams, admittance_step
+from .kernels import check_kernel
+from .reference import ReferenceGenerator, ReferenceParams, blend_alpha
 
 __all__ = [
     "ACI",
@@ -94,7 +95,7 @@ class ControllerParams:
 class CollaborativeController:
     """Base of the collaborative controllers: admittance + alpha estimate + reference pose.
 
-    Subclasses only choose the weight of v_h from the estimate (:meth:`_alpha_target`).
+    Subclasses only choose the weight of v_h from the estimate (:attr:`estimate_weight`).
 
     Args:
         params: Shared parameters.
@@ -103,22 +104,37 @@ class CollaborativeController:
 
     name: ClassVar[str] = ""
 
-    def __init__(self, params: ControllerParams | None = None, dt: float = 0.002) -> None:
+    estimate_weight: ClassVar[float] = 0.0
+    """The weight of v_h this controller wants is ``estimate_weight * alpha_est``."""
+
+    def __init__(
+        self, params: ControllerParams | None = None, dt: float = 0.002, kernel: str = "numba"
+    ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt}")
+        check_kernel(kernel)
+        self.kernel = kernel
+        """Who does :meth:`update`'s arithmetic (:data:`.kernels.KERNELS`): ``numba``
+        (:mod:`.aci_kernel`) or ``python``; the same reference to round-off."""
         self._params = ControllerParams() if params is None else params
         self._dt = float(dt)
         self._adm = Admittance(self._params.admittance, self._dt)
         self._gen = ReferenceGenerator(self._params.reference, self._dt)
         self._ready = False
-        self._alpha = 0.0
-        self._blend_from = 0.0
-        self._blend_elapsed = 0.0
-        self._blending = False
+        self._blend = np.zeros(4)
+        """``[alpha used last, alpha at the switch, time since the switch [s], blending 0/1]``,
+        advanced in place by :func:`blend_alpha`."""
+        self._consts = np.zeros(5)  # the kernel's parameters (_pack_constants)
+        self._pack_constants()
 
-    def _alpha_target(self, alpha_est: float) -> float:
-        """Weight of v_h this controller wants, given the estimate [-]."""
-        raise NotImplementedError
+    def _pack_constants(self) -> None:
+        """eps, rest threshold, rest ramp, the estimate's weight and the blend time, as the
+        compiled kernel reads them."""
+        ref = self._params.reference
+        self._consts[:] = (
+            ref.eps_m, ref.rest_threshold_m, ref.rest_ramp_m, self.estimate_weight,
+            self._params.switch_blend_s,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ properties
     @property
@@ -139,12 +155,12 @@ class CollaborativeController:
     @property
     def alpha(self) -> float:
         """Weight of v_h used in the last step [-]."""
-        return self._alpha
+        return float(self._blend[0])
 
     @property
     def is_blending(self) -> bool:
         """Whether alpha is still being blended after a switch."""
-        return self._blending
+        return bool(self._blend[3])
 
     @property
     def admittance(self) -> Admittance:
@@ -180,6 +196,7 @@ class CollaborativeController:
         self._params = params
         self._adm.set_params(params.admittance)
         self._gen.set_params(params.reference)
+        self._pack_constants()
 
     def tune(
         self,
@@ -242,8 +259,7 @@ class CollaborativeController:
         """
         self._gen.reset(p_world_ee, quat_wxyz_ee)
         self._adm.reset()
-        self._alpha = 0.0
-        self._blending = False
+        self._blend.fill(0.0)
         self._ready = True
 
     def take_over(self, other: CollaborativeController) -> None:
@@ -258,10 +274,9 @@ class CollaborativeController:
         self._gen.copy_state_from(other._gen)
         self._adm.reset(other._adm.v)
         self._ready = other._ready
-        self._alpha = other._alpha
-        self._blend_from = other._alpha
-        self._blend_elapsed = 0.0
-        self._blending = self._params.switch_blend_s > 0.0
+        alpha = other.alpha
+        blending = self._params.switch_blend_s > 0.0
+        self._blend[:] = (alpha, alpha, 0.0, 1.0 if blending else 0.0)
 
     # ------------------------------------------------------------------ per step
     def update(self, F_H: npt.ArrayLike, v_h: npt.ArrayLike, dt: float | None = None) -> Reference:
@@ -281,41 +296,66 @@ class CollaborativeController:
         if not self._ready:
             raise RuntimeError("call reset(p_world_ee, quat_wxyz_ee) once the grasp is established")
         dt_k = self._dt if dt is None else float(dt)
-        f = F_H.tolist() if type(F_H) is np.ndarray else np.asarray(F_H, dtype=float).tolist()
-        va = self._adm.update_list(f, dt_k)
-        vh = v_h.tolist() if type(v_h) is np.ndarray else np.asarray(v_h, dtype=float).tolist()
+        f = _vector3(F_H, "F_H")
+        vh = _vector3(v_h, "v_h")
         gen = self._gen
-        alpha_est = gen.estimate_alpha(va, vh, dt_k)
-        alpha = self._alpha_target(alpha_est)
-        if self._blending:
-            self._blend_elapsed += dt_k
-            w = self._blend_elapsed / self._params.switch_blend_s
-            if w >= 1.0:
-                self._blending = False
-            else:
-                alpha = self._blend_from + w * (alpha - self._blend_from)
-        self._alpha = alpha
-        v_d = [va[0] + alpha * vh[0], va[1] + alpha * vh[1], va[2] + alpha * vh[2]]
-        gen.integrate(v_d, dt_k)
-        return Reference(
-            alpha,
-            alpha_est,
-            np.array(va),
-            np.array(vh),
-            np.array(v_d),
-            gen.p_world_d,
-            gen.quat_wxyz_d,
-            np.array([*v_d, 0.0, 0.0, 0.0]),
+        v, a, b = self._adm.arrays_for(dt_k)
+        if self.kernel == "numba":
+            return self._update_compiled(f, vh, dt_k, v, a, b)
+        admittance_step(v, a, b, f)
+        v_adm = v.copy()
+        alpha_est = gen.estimate_alpha(v_adm, vh, dt_k)
+        alpha = blend_alpha(
+            self.estimate_weight * alpha_est, self._blend, dt_k, self._params.switch_blend_s
         )
+        v_d = np.array([v_adm[i] + alpha * vh[i] for i in range(3)])
+        gen.integrate(v_d, dt_k)
+        twist = np.zeros(6)
+        twist[:3] = v_d
+        return Reference(
+            alpha, alpha_est, v_adm, vh.copy(), v_d, gen.p_world_d, gen.quat_wxyz_d, twist
+        )
+
+    def _update_compiled(
+        self, f: np.ndarray, vh: np.ndarray, dt: float, v: np.ndarray, a: np.ndarray,
+        b: np.ndarray,
+    ) -> Reference:  # fmt: skip
+        """:meth:`update`'s arithmetic in one call of :func:`.aci_kernel.controller_step`."""
+        gen = self._gen
+        wa, wh = gen.window_adm, gen.window_h
+        step = _compiled()
+        while True:
+            done, alpha, alpha_est, v_adm, v_h, v_d, p_d, twist = step(
+                f, vh, dt, v, a, b, wa.buf, wa.ints, wa.floats, wh.buf, wh.ints, wh.floats,
+                self._consts, gen.p_d, gen.estimate, self._blend,
+            )  # fmt: skip
+            if done:
+                return Reference(alpha, alpha_est, v_adm, v_h, v_d, p_d, gen.quat_wxyz_d, twist)
+            gen.make_room()
+
+
+def _vector3(x: npt.ArrayLike, name: str) -> np.ndarray:
+    """``x`` as a float array of Shape (3,) (``x`` itself when it is one)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (3,):
+        return x
+    arr = np.asarray(x, dtype=float)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have 3 values, got shape {arr.shape}")
+    return arr
+
+
+def _compiled() -> Any:
+    """:func:`.aci_kernel.controller_step` (imported on first use: numba loads LLVM)."""
+    from .aci_kernel import controller_step
+
+    return controller_step
 
 
 class ACI(CollaborativeController):
     r"""Adaptive Collaborative Interface: :math:`v_d = v_{adm} + \hat\alpha v_h` (eqs. 3–6)."""
 
     name: ClassVar[str] = "aci"
-
-    def _alpha_target(self, alpha_est: float) -> float:
-        return alpha_est
+    estimate_weight: ClassVar[float] = 1.0
 
 
 class AdmittanceOnly(CollaborativeController):
@@ -326,9 +366,7 @@ class AdmittanceOnly(CollaborativeController):
     """
 
     name: ClassVar[str] = "admittance"
-
-    def _alpha_target(self, alpha_est: float) -> float:
-        return 0.0
+    estimate_weight: ClassVar[float] = 0.0
 
 
 _CONTROLLERS: dict[str, type[CollaborativeController]] = {
@@ -341,7 +379,7 @@ CONTROLLER_NAMES: tuple[str, ...] = tuple(_CONTROLLERS)
 
 
 def make_controller(
-    name: str, params: ControllerParams | None = None, dt: float = 0.002
+    name: str, params: ControllerParams | None = None, dt: float = 0.002, kernel: str = "numba"
 ) -> CollaborativeController:
     """Build a controller by name.
 
@@ -349,6 +387,7 @@ def make_controller(
         name: One of :data:`CONTROLLER_NAMES` (``"aci"``, ``"admittance"``).
         params: Shared parameters (paper defaults when omitted).
         dt: Nominal control period [s].
+        kernel: ``numba`` or ``python`` (:data:`.kernels.KERNELS`).
 
     Returns:
         A new controller; call :meth:`CollaborativeController.reset` before ``update``.
@@ -361,7 +400,7 @@ def make_controller(
     except (KeyError, TypeError):
         valid = ", ".join(repr(n) for n in CONTROLLER_NAMES)
         raise ValueError(f"unknown controller {name!r}; valid names: {valid}") from None
-    return cls(params, dt)
+    return cls(params, dt, kernel)
 
 
 def switch_controller(
@@ -377,6 +416,7 @@ def switch_controller(
     Returns:
         The new controller (``current`` is left untouched).
     """
-    new = make_controller(name, current.params if params is None else params, current.dt)
+    params = current.params if params is None else params
+    new = make_controller(name, params, current.dt, current.kernel)
     new.take_over(current)
     return new

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Admittance", "AdmittanceParams"]
+__all__ = ["Admittance", "AdmittanceParams", "admittance_step"]
 
 
 def _as_positive_3(value: npt.ArrayLike, name: str, unit: str) -> tuple[float, float, float]:
@@ -101,7 +101,6 @@ class Admittance:
         one_minus_a = -np.expm1(-d * dt / m)
         self._a[:] = 1.0 - one_minus_a
         self._b[:] = one_minus_a / d
-        self._ab = list(zip(self._a.tolist(), self._b.tolist(), strict=True))
         self._coef_dt = dt
 
     @property
@@ -142,6 +141,15 @@ class Admittance:
                 raise ValueError(f"v0 must be 3 finite values [m/s], got {v0!r}")
             self._v[:] = v
 
+    def arrays_for(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The live state and coefficients ``(v, a, b)`` for a step of ``dt`` [s] (recomputed
+        if ``dt`` changed), each Shape (3,): what :func:`admittance_step` advances."""
+        if dt != self._coef_dt:
+            if not (math.isfinite(dt) and dt > 0.0):
+                raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt}")
+            self._coefficients(float(dt))
+        return self._v, self._a, self._b
+
     def update(self, F_H: npt.ArrayLike, dt: float | None = None) -> np.ndarray:
         """Advance one sample under the force F_H held over ``dt``.
 
@@ -153,31 +161,18 @@ class Admittance:
         Returns:
             v_adm after the sample [m/s], Shape (3,) (a new array).
         """
-        dt_k = self._dt if dt is None else dt
-        if dt_k != self._coef_dt:
-            if not (math.isfinite(dt_k) and dt_k > 0.0):
-                raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt_k}")
-            self._coefficients(float(dt_k))
-        if type(F_H) is np.ndarray and F_H.shape == (3,):
-            return np.array(self.update_list(F_H.tolist(), dt_k))
-        v = self._v
-        v *= self._a
-        np.multiply(self._b, F_H, out=self._tmp)
-        v += self._tmp
+        v, a, b = self.arrays_for(self._dt if dt is None else dt)
+        admittance_step(v, a, b, np.asarray(F_H, dtype=float))
         return v.copy()
 
-    def update_list(self, F_H: list[float], dt: float | None = None) -> list[float]:
-        """:meth:`update` on Python floats: ``F_H`` a list of 3 floats [N]; returns v_adm as a
-        new list [m/s] (the same arithmetic, without numpy calls on 3-vectors)."""
-        dt_k = self._dt if dt is None else dt
-        if dt_k != self._coef_dt:
-            if not (math.isfinite(dt_k) and dt_k > 0.0):
-                raise ValueError(f"dt must be finite and in (0, inf) [s], got {dt_k}")
-            self._coefficients(float(dt_k))
-        (a0, b0), (a1, b1), (a2, b2) = self._ab
-        v0, v1, v2 = self._v.tolist()
-        f0, f1, f2 = F_H
-        out = [v0 * a0 + b0 * f0, v1 * a1 + b1 * f1, v2 * a2 + b2 * f2]
-        v = self._v
-        v[0], v[1], v[2] = out
-        return out
+
+def admittance_step(v: np.ndarray, a: np.ndarray, b: np.ndarray, f: np.ndarray) -> None:
+    r"""One zero-order-hold sample, in place: :math:`v \leftarrow a\,v + b\,F` per axis.
+
+    Args:
+        v: The admittance velocity [m/s], Shape (3,).
+        a, b: The coefficients :math:`e^{-D\,dt/M}` [-] and :math:`(1 - a)/D` [m/(N·s)].
+        f: The force held over the sample [N], Shape (3,).
+    """
+    for i in range(3):
+        v[i] = v[i] * a[i] + b[i] * f[i]

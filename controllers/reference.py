@@ -27,11 +27,16 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from .window import SlidingWindowIntegral, window_integral
+
 __all__ = [
     "ReferenceGenerator",
     "ReferenceParams",
     "SlidingWindowIntegral",
     "adaptive_index",
+    "blend_alpha",
+    "displacement",
+    "integrate_position",
     "quat_wxyz_to_matrix",
 ]
 
@@ -62,6 +67,18 @@ def quat_wxyz_to_matrix(quat_wxyz: npt.ArrayLike) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def displacement(v: np.ndarray) -> float:
+    """Euclidean norm of a window integral, Shape (3,) [m]."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def integrate_position(p_d: np.ndarray, v_d: Sequence[float] | np.ndarray, dt: float) -> None:
+    """Eq. 6's translation, explicit Euler: ``p_d += v_d dt`` [m], Shape (3,), in place."""
+    p_d[0] += v_d[0] * dt
+    p_d[1] += v_d[1] * dt
+    p_d[2] += v_d[2] * dt
 
 
 def adaptive_index(
@@ -106,224 +123,6 @@ def adaptive_index(
         if ramp < 1.0:
             alpha *= ramp
     return alpha
-
-
-class SlidingWindowIntegral:
-    r"""O(1) integral of a sampled vector signal over the last ``window_s`` seconds.
-
-    Sample k holds the value :math:`v_k` over :math:`(t_{k-1}, t_k]` (zero-order hold, length
-    :math:`dt_k`). The integral over :math:`[t_c - W, t_c]` is
-
-    .. math::
-
-        I = \sum_{k \in \text{window}} v_k\,dt_k - \max(0, T - W)\, v_{oldest},
-
-    where the ring buffer keeps exactly the samples that overlap the window (span
-    :math:`T = \sum dt_k`, :math:`T - dt_{oldest} < W`) and the second term removes the part of
-    the oldest sample that lies before the window. This is exact for any ``dt`` sequence.
-
-    * Start-up / after :meth:`reset`: the signal is taken as 0 before the first sample, so the
-      integral is the sum of everything pushed so far (:attr:`span_s` < ``window_s``) and grows
-      into the full window.
-    * Drift: the running sums are recomputed exactly (``math.fsum``) from the buffer every time
-      as many samples as the buffer holds have been pushed (O(1) amortised).
-    * :meth:`set_window` shrinking the window drops samples at once (still exact); growing it
-      cannot recover discarded history, so the integral then covers the retained samples (the
-      old window rounded up to whole samples, :attr:`span_s`) and grows into the new length as
-      samples arrive, exactly as at start-up.
-
-    Args:
-        window_s: Window length W [s], > 0.
-        dim: Signal dimension. Default 3.
-        dt_hint: Expected sample period [s], sizes the buffer (it grows if needed).
-    """
-
-    def __init__(self, window_s: float, dim: int = 3, dt_hint: float = 0.002) -> None:
-        if not (math.isfinite(window_s) and window_s > 0.0):
-            raise ValueError(f"window_s must be finite and in (0, inf) [s], got {window_s}")
-        if dim < 1:
-            raise ValueError(f"dim must be >= 1, got {dim}")
-        if not (math.isfinite(dt_hint) and dt_hint > 0.0):
-            raise ValueError(f"dt_hint must be finite and in (0, inf) [s], got {dt_hint}")
-        self._window = float(window_s)
-        self._dim = int(dim)
-        cap = math.ceil(window_s / dt_hint) + 2
-        zero = (0.0,) * self._dim
-        self._inc: list[tuple[float, ...]] = [zero] * cap  # v_k dt_k
-        self._dts: list[float] = [0.0] * cap
-        self._head = 0
-        self._count = 0
-        self._sum: list[float] = [0.0] * self._dim
-        self._span = 0.0
-        self._since_recompute = 0
-
-    # ------------------------------------------------------------------ properties
-    @property
-    def window_s(self) -> float:
-        """Window length W [s]."""
-        return self._window
-
-    @property
-    def dim(self) -> int:
-        """Signal dimension."""
-        return self._dim
-
-    @property
-    def span_s(self) -> float:
-        """Time covered by the retained samples [s] (< window_s until the window is full)."""
-        return self._span
-
-    @property
-    def count(self) -> int:
-        """Number of retained samples."""
-        return self._count
-
-    @property
-    def is_full(self) -> bool:
-        """Whether the retained samples cover the whole window."""
-        return self._span >= self._window
-
-    # ------------------------------------------------------------------ state
-    def reset(self) -> None:
-        """Forget all samples (the integral becomes 0)."""
-        zero = (0.0,) * self._dim
-        for i in range(len(self._inc)):
-            self._inc[i] = zero
-            self._dts[i] = 0.0
-        self._head = 0
-        self._count = 0
-        self._sum = [0.0] * self._dim
-        self._span = 0.0
-        self._since_recompute = 0
-
-    def copy_from(self, other: SlidingWindowIntegral) -> None:
-        """Take over another window's samples (same dim); this window's length is kept.
-
-        Args:
-            other: Source window.
-        """
-        if other._dim != self._dim:
-            raise ValueError(f"dim mismatch: {other._dim} vs {self._dim}")
-        n = other._count
-        cap = len(other._inc)
-        order = [(other._head + i) % cap for i in range(n)]
-        new_cap = max(len(self._inc), n + 2)
-        zero = (0.0,) * self._dim
-        self._inc = [other._inc[j] for j in order] + [zero] * (new_cap - n)
-        self._dts = [other._dts[j] for j in order] + [0.0] * (new_cap - n)
-        self._head = 0
-        self._count = n
-        self._recompute()
-        self._trim()
-
-    def set_window(self, window_s: float) -> None:
-        """Change the window length (see the class docstring for what growing means).
-
-        Args:
-            window_s: New length W [s], > 0.
-        """
-        if not (math.isfinite(window_s) and window_s > 0.0):
-            raise ValueError(f"window_s must be finite and in (0, inf) [s], got {window_s}")
-        self._window = float(window_s)
-        self._trim()
-
-    def _recompute(self) -> None:
-        cap = len(self._inc)
-        idx = [(self._head + i) % cap for i in range(self._count)]
-        self._sum = [math.fsum(self._inc[j][c] for j in idx) for c in range(self._dim)]
-        self._span = math.fsum(self._dts[j] for j in idx)
-        self._since_recompute = 0
-
-    def _grow(self) -> None:
-        cap = len(self._inc)
-        order = [(self._head + i) % cap for i in range(self._count)]
-        zero = (0.0,) * self._dim
-        self._inc = [self._inc[j] for j in order] + [zero] * cap
-        self._dts = [self._dts[j] for j in order] + [0.0] * cap
-        self._head = 0
-
-    def _trim(self) -> None:
-        """Drop the oldest samples while the rest still cover the window."""
-        inc, dts = self._inc, self._dts
-        cap = len(inc)
-        zero = (0.0,) * self._dim
-        while self._count > 1 and self._span - dts[self._head] >= self._window:
-            h = self._head
-            old = inc[h]
-            total = self._sum
-            if self._dim == 3:  # unrolled: the per-step case (v_adm, v_h)
-                total[0] -= old[0]
-                total[1] -= old[1]
-                total[2] -= old[2]
-            else:
-                for c in range(self._dim):
-                    total[c] -= old[c]
-            self._span -= dts[h]
-            inc[h] = zero
-            dts[h] = 0.0
-            self._head = h + 1 if h + 1 < cap else 0
-            self._count -= 1
-
-    # ------------------------------------------------------------------ per step
-    def push(self, v: Sequence[float] | np.ndarray, dt: float) -> None:
-        """Add one sample held over ``dt``.
-
-        Args:
-            v: Sample value, Shape (dim,) (array or sequence of floats).
-            dt: Its duration [s], > 0.
-        """
-        if not dt > 0.0:
-            raise ValueError(f"dt must be > 0 [s], got {dt}")
-        if isinstance(v, np.ndarray):
-            v = v.tolist()
-        if len(v) != self._dim:
-            raise ValueError(f"sample must have {self._dim} values, got {len(v)}")
-        inc_buf = self._inc
-        if self._count == len(inc_buf):
-            self._grow()
-            inc_buf = self._inc
-        cap = len(inc_buf)
-        i = self._head + self._count
-        if i >= cap:
-            i -= cap
-        total = self._sum
-        if self._dim == 3:  # unrolled: the per-step case (v_adm, v_h); same arithmetic
-            x, y, z = v
-            inc = (x * dt, y * dt, z * dt)
-            total[0] += inc[0]
-            total[1] += inc[1]
-            total[2] += inc[2]
-        else:
-            inc = tuple([x * dt for x in v])
-            for c in range(self._dim):
-                total[c] += inc[c]
-        inc_buf[i] = inc
-        self._dts[i] = dt
-        self._span += dt
-        self._count += 1
-        if self._span - self._dts[self._head] >= self._window:
-            self._trim()
-        self._since_recompute += 1
-        if self._since_recompute >= cap:
-            self._recompute()
-
-    def integral_list(self) -> list[float]:
-        """The window integral as a list of floats (no numpy call), Shape (dim,)."""
-        excess = self._span - self._window
-        if excess <= 0.0 or self._count == 0:
-            return list(self._sum)
-        h = self._head
-        frac = excess / self._dts[h]
-        old = self._inc[h]
-        return [s - frac * o for s, o in zip(self._sum, old, strict=True)]
-
-    def integral(self) -> np.ndarray:
-        r""":math:`\int_{t_c - W}^{t_c} v\,dt`, Shape (dim,) (a new array; [m] for velocities)."""
-        return np.array(self.integral_list())
-
-    def norm(self) -> float:
-        """Euclidean norm of :meth:`integral` (a displacement [m] for velocities)."""
-        return math.sqrt(math.fsum(x * x for x in self.integral_list()))
 
 
 @dataclass(frozen=True)
@@ -374,12 +173,14 @@ class ReferenceGenerator:
         self._dt = float(dt)
         self._win_adm = SlidingWindowIntegral(self._params.window_s, 3, dt)
         self._win_h = SlidingWindowIntegral(self._params.window_s, 3, dt)
-        self._p_d = [0.0, 0.0, 0.0]
+        self.p_d = np.zeros(3)
+        """The reference position [m], Shape (3,), advanced in place (:meth:`integrate`)."""
+        self.estimate = np.zeros(3)
+        """The last ``[alpha, |∫v_adm|, |∫v_h|]`` ([-], [m], [m]), written in place."""
         self._quat_d = _read_only(np.array([1.0, 0.0, 0.0, 0.0]))
         self._R_d = _read_only(np.eye(3))
-        self._alpha = 0.0
-        self._disp_adm = 0.0
-        self._disp_h = 0.0
+        self._int_adm = np.zeros(3)
+        self._int_h = np.zeros(3)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -390,17 +191,17 @@ class ReferenceGenerator:
     @property
     def alpha(self) -> float:
         """Last adaptive index [-] in [0, 1]."""
-        return self._alpha
+        return float(self.estimate[0])
 
     @property
     def disp_adm_m(self) -> float:
         """Last :math:`\\|\\int v_{adm} dt\\|` over the window [m]."""
-        return self._disp_adm
+        return float(self.estimate[1])
 
     @property
     def disp_h_m(self) -> float:
         """Last :math:`\\|\\int v_h dt\\|` over the window [m]."""
-        return self._disp_h
+        return float(self.estimate[2])
 
     @property
     def window_adm(self) -> SlidingWindowIntegral:
@@ -415,7 +216,7 @@ class ReferenceGenerator:
     @property
     def p_world_d(self) -> np.ndarray:
         """Reference position [m], Shape (3,) (a new array)."""
-        return np.array(self._p_d)
+        return self.p_d.copy()
 
     @property
     def quat_wxyz_d(self) -> np.ndarray:
@@ -458,12 +259,10 @@ class ReferenceGenerator:
         self._R_d = _read_only(quat_wxyz_to_matrix(quat_wxyz_d))
         q = np.asarray(quat_wxyz_d, dtype=float)
         self._quat_d = _read_only(q / np.linalg.norm(q))
-        self._p_d = p.tolist()
+        self.p_d[:] = p
         self._win_adm.reset()
         self._win_h.reset()
-        self._alpha = 0.0
-        self._disp_adm = 0.0
-        self._disp_h = 0.0
+        self.estimate.fill(0.0)
 
     def copy_state_from(self, other: ReferenceGenerator) -> None:
         """Take over another generator's windows, pose and alpha (this one's params are kept).
@@ -475,15 +274,15 @@ class ReferenceGenerator:
         self._win_h.copy_from(other._win_h)
         self._win_adm.set_window(self._params.window_s)
         self._win_h.set_window(self._params.window_s)
-        self._p_d = list(other._p_d)
+        self.p_d[:] = other.p_d
         self._quat_d = other._quat_d  # read-only: safe to share
         self._R_d = other._R_d
-        self._alpha = other._alpha
-        self._disp_adm = other._disp_adm
-        self._disp_h = other._disp_h
+        self.estimate[:] = other.estimate
 
     # ------------------------------------------------------------------ per step
-    def estimate_alpha(self, v_adm: Sequence[float], v_h: Sequence[float], dt: float) -> float:
+    def estimate_alpha(
+        self, v_adm: Sequence[float] | np.ndarray, v_h: Sequence[float] | np.ndarray, dt: float
+    ) -> float:
         """Push one sample of both velocities and return alpha (eq. 4 with the rest rule).
 
         Args:
@@ -496,26 +295,30 @@ class ReferenceGenerator:
         """
         self._win_adm.push(v_adm, dt)
         self._win_h.push(v_h, dt)
-        ia = self._win_adm.integral_list()
-        ih = self._win_h.integral_list()
-        d_adm = math.sqrt(ia[0] * ia[0] + ia[1] * ia[1] + ia[2] * ia[2])
-        d_h = math.sqrt(ih[0] * ih[0] + ih[1] * ih[1] + ih[2] * ih[2])
+        wa, wh = self._win_adm, self._win_h
+        window_integral(wa.buf, wa.ints, wa.floats, self._int_adm)
+        window_integral(wh.buf, wh.ints, wh.floats, self._int_h)
+        d_adm, d_h = displacement(self._int_adm), displacement(self._int_h)
         p = self._params
         alpha = adaptive_index(d_adm, d_h, p.eps_m, p.rest_threshold_m, p.rest_ramp_m)
-        self._alpha, self._disp_adm, self._disp_h = alpha, d_adm, d_h
+        est = self.estimate
+        est[0], est[1], est[2] = alpha, d_adm, d_h
         return alpha
 
-    def integrate(self, v_d: Sequence[float], dt: float) -> None:
+    def make_room(self) -> None:
+        """Grow a window that is full, so that one more sample needs no allocation."""
+        for window in (self._win_adm, self._win_h):
+            if not window.has_room:
+                window.grow()
+
+    def integrate(self, v_d: Sequence[float] | np.ndarray, dt: float) -> None:
         """Advance the reference position: :math:`p_d \\mathrel{+}= v_d\\,dt` (eq. 6).
 
         Args:
             v_d: Reference velocity [m/s], Shape (3,).
             dt: Sample period [s].
         """
-        p = self._p_d
-        p[0] += v_d[0] * dt
-        p[1] += v_d[1] * dt
-        p[2] += v_d[2] * dt
+        integrate_position(self.p_d, v_d, dt)
 
     def update(
         self, v_adm: npt.ArrayLike, v_h: npt.ArrayLike, dt: float
@@ -536,3 +339,19 @@ class ReferenceGenerator:
         v_d = [va[0] + alpha * vh[0], va[1] + alpha * vh[1], va[2] + alpha * vh[2]]
         self.integrate(v_d, dt)
         return alpha, np.array(v_d)
+
+
+def blend_alpha(target: float, blend: np.ndarray, dt: float, switch_blend_s: float) -> float:
+    """The alpha used this step: ``target`` [-], or during a switch blend the linear blend from
+    the alpha at the switch towards it; ``blend`` (``CollaborativeController._blend``) is
+    advanced in place."""
+    alpha = target
+    if blend[3] != 0.0:
+        blend[2] += dt
+        w = blend[2] / switch_blend_s
+        if w >= 1.0:
+            blend[3] = 0.0
+        else:
+            alpha = blend[1] + w * (alpha - blend[1])
+    blend[0] = alpha
+    return alpha

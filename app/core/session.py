@@ -143,7 +143,7 @@ class Session:
         self.safety = SafetyMonitor(p.safety)
         self.mocap = MocapSensor(p.mocap)
         self.controller: CollaborativeController = make_controller(
-            p.controller, p.controllers, p.control_dt_s
+            p.controller, p.controllers, p.control_dt_s, p.kernel
         )
         self.wrench = WrenchPipeline(p.wrench, p.control_dt_s)
 

@@ -1,0 +1,154 @@
+r"""The collaborative controller's step as one compiled function (numba, cached on disk).
+
+:meth:`~.aci.CollaborativeController.update` with ``kernel="numba"`` calls
+:func:`controller_step`: the admittance (eq. 3), both windows and alpha (eq. 4 with the rest
+rule), the switch blend, :math:`v_d` (eq. 5) and :math:`x_d` (eq. 6). It is composed of the
+very functions the Python path runs (:func:`~.admittance_step`, the window
+functions of :mod:`.window`, :func:`~.adaptive_index`, :func:`~.blend_alpha`),
+compiled here, so the two paths cannot disagree on the law; they differ only where numba's
+floating point may (fused operations: ``tests/test_aci_kernel.py`` compares them).
+
+numba's cache checks only the file that defines a function, not the files of what it calls.
+:func:`controller_step`'s cache name therefore carries a digest of the composed functions'
+source: an edited rule compiles afresh instead of loading the old one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from .admittance import admittance_step
+from .reference import adaptive_index, blend_alpha, displacement, integrate_position
+from .window import (
+    SlidingWindowIntegral,
+    window_add,
+    window_integral,
+    window_recompute,
+    window_trim,
+)
+
+__all__ = ["controller_step", "warm_up"]
+
+_LEAVES = (
+    admittance_step,
+    window_add,
+    window_trim,
+    window_recompute,
+    window_integral,
+    displacement,
+    adaptive_index,
+    integrate_position,
+    blend_alpha,
+)
+"""The Python path's per-step functions :func:`controller_step` is composed of."""
+
+
+def _jit(fn: Any) -> Any:
+    """``fn`` compiled (no cache of its own: it is compiled into :func:`controller_step`)."""
+    return njit(nogil=True, error_model="numpy")(fn)
+
+
+_admittance_step = _jit(admittance_step)
+_window_add = _jit(window_add)
+_window_trim = _jit(window_trim)
+_window_recompute = _jit(window_recompute)
+_window_integral = _jit(window_integral)
+_displacement = _jit(displacement)
+_adaptive_index = _jit(adaptive_index)
+_integrate_position = _jit(integrate_position)
+_blend_alpha = _jit(blend_alpha)
+
+
+def _controller_step(
+    f: np.ndarray,
+    v_h: np.ndarray,
+    dt: float,
+    v: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    buf_adm: np.ndarray,
+    ints_adm: np.ndarray,
+    floats_adm: np.ndarray,
+    buf_h: np.ndarray,
+    ints_h: np.ndarray,
+    floats_h: np.ndarray,
+    consts: np.ndarray,
+    p_d: np.ndarray,
+    estimate: np.ndarray,
+    blend: np.ndarray,
+) -> tuple[bool, float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One control step of the collaborative controller, in the Python path's order.
+
+    Args:
+        f, v_h: F_H [N] and the human hand's velocity [m/s], Shape (3,).
+        dt: Control period [s].
+        v, a, b: The admittance's state and coefficients (``Admittance.arrays_for``).
+        buf_adm, ints_adm, floats_adm, buf_h, ints_h, floats_h: The two windows' arrays
+            (:mod:`.window`).
+        consts: eps [m], rest threshold [m], rest ramp [m], the estimate's weight [-], the
+            switch blend time [s].
+        p_d: The reference position [m], advanced in place.
+        estimate: Written: ``[alpha_est, |∫v_adm|, |∫v_h|]``.
+        blend: The switch blend's state (:func:`~.blend_alpha`), advanced in place.
+
+    Returns:
+        ``(done, alpha, alpha_est, v_adm, v_h, v_d, p_d, twist_d)``, the vectors new arrays
+        (``twist_d`` = [v_d, 0, 0, 0], Shape (6,)); ``done`` False (and nothing changed) when
+        a window has no room for the sample: grow it and call again.
+    """
+    if ints_adm[1] >= buf_adm.shape[0] or ints_h[1] >= buf_h.shape[0]:
+        z = np.zeros(3)
+        return False, 0.0, 0.0, z, z, z, z, np.zeros(6)
+    _admittance_step(v, a, b, f)
+    v_adm = v.copy()
+    _window_add(buf_adm, ints_adm, floats_adm, v_adm, dt)
+    _window_trim(buf_adm, ints_adm, floats_adm)
+    _window_recompute(buf_adm, ints_adm, floats_adm)
+    _window_add(buf_h, ints_h, floats_h, v_h, dt)
+    _window_trim(buf_h, ints_h, floats_h)
+    _window_recompute(buf_h, ints_h, floats_h)
+    integral = np.empty(3)
+    _window_integral(buf_adm, ints_adm, floats_adm, integral)
+    d_adm = _displacement(integral)
+    _window_integral(buf_h, ints_h, floats_h, integral)
+    d_h = _displacement(integral)
+    alpha_est = _adaptive_index(d_adm, d_h, consts[0], consts[1], consts[2])
+    estimate[0] = alpha_est
+    estimate[1] = d_adm
+    estimate[2] = d_h
+    alpha = _blend_alpha(consts[3] * alpha_est, blend, dt, consts[4])
+    v_d = np.empty(3)
+    twist_d = np.zeros(6)
+    for i in range(3):
+        v_d[i] = v_adm[i] + alpha * v_h[i]
+        twist_d[i] = v_d[i]
+    _integrate_position(p_d, v_d, dt)
+    return True, alpha, alpha_est, v_adm, v_h.copy(), v_d, p_d.copy(), twist_d
+
+
+def _source_digest() -> str:
+    """A digest of the composed functions' source (and of this composition)."""
+    h = hashlib.sha256()
+    for fn in (*_LEAVES, _controller_step):
+        h.update(inspect.getsource(fn).encode())
+    return h.hexdigest()[:12]
+
+
+_controller_step.__qualname__ = f"controller_step_{_source_digest()}"
+controller_step = njit(cache=True, nogil=True, error_model="numpy")(_controller_step)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) :func:`controller_step` with the controller's types."""
+    z3 = np.zeros(3)
+    win = SlidingWindowIntegral(0.25)
+    controller_step(
+        z3, z3, 0.002, np.zeros(3), np.ones(3), np.ones(3), win.buf, win.ints, win.floats,
+        win.buf.copy(), win.ints.copy(), win.floats.copy(), np.ones(5), np.zeros(3),
+        np.zeros(3), np.zeros(4),
+    )  # fmt: skip

@@ -237,14 +237,20 @@ class PoseVelocityTask(mink.Task):
         self._ff_v[:] = self._tw_v
         np.dot(self._jrinv_T, self._tw_w, out=self._ff_w)
 
-    def update_error_from_data(self, data: mujoco.MjData) -> None:
-        """The MuJoCo part of :meth:`update_from_data`: the site Jacobian (``jacp``, ``jacr``)
-        and ``error``; the compiled kernel computes the rest."""
+    def update_jacobian_from_data(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The site Jacobian (``jacp``, ``jacr``) from ``data`` after ``mj_kinematics`` +
+        ``mj_comPos``; returns live views of the site's position [m] Shape (3,) and row-major
+        rotation Shape (9,) (what the compiled kernel computes the error from)."""
         if data is not self._views_of:
             self._site_xpos = data.site_xpos[self.site_id]
             self._site_xmat = data.site_xmat[self.site_id]
             self._views_of = data
         mujoco.mj_jacSite(self.model, data, self.jacp, self.jacr, self.site_id)
+        return self._site_xpos, self._site_xmat
+
+    def update_error_from_data(self, data: mujoco.MjData) -> None:
+        """The MuJoCo part of :meth:`update_from_data`: the site Jacobian and ``error``."""
+        self.update_jacobian_from_data(data)
         np.subtract(self.p_world_d, self._site_xpos, out=self._err_p)
         mujoco.mju_mat2Quat(self._quat, self._site_xmat)
         mujoco.mju_negQuat(self._quat_inv, self._quat)
@@ -580,14 +586,19 @@ class WholeBodyController:
         )
 
     def _compute_compiled(self, q: np.ndarray, dt: float) -> WholeBodyResult:
-        """:meth:`compute`'s arithmetic in :mod:`.whole_body_kernel` (after the kinematics)."""
+        """:meth:`compute`'s arithmetic in :mod:`.whole_body_kernel` (after the kinematics and
+        the site Jacobian)."""
         kernel, task, consts = self._kernel, self.pose_task, self._consts
         assert kernel is not None
-        task.update_error_from_data(self._cfg_data)
+        xpos, xmat = task.update_jacobian_from_data(self._cfg_data)
         consts[self._kernel_dt_index] = dt
         w, k, feasible = kernel.assemble_qp(
             self._J,
             task.jacr,
+            task.p_world_d,
+            task.quat_wxyz_d,
+            xpos,
+            xmat,
             task.error,
             task.xdot_ff,
             task.twist_d,

@@ -25,9 +25,18 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["DT_INDEX", "assemble_qp", "pack_constants", "project_posture", "warm_up"]
+__all__ = [
+    "DT_INDEX",
+    "assemble_qp",
+    "pack_constants",
+    "pose_error",
+    "project_posture",
+    "warm_up",
+]
 
 _NV = 9
+_MINVAL = 1e-15
+"""MuJoCo's ``mjMINVAL``: a norm below it counts as zero."""
 DT_INDEX = 48
 """Where the control period dt [s] sits in :func:`pack_constants`'s array (set per step)."""
 
@@ -55,9 +64,78 @@ def _cholesky_6(A: np.ndarray) -> bool:
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _mat2quat(m: np.ndarray) -> tuple[float, float, float, float]:
+    """``mju_mat2Quat`` of a row-major rotation, Shape (9,): the largest component first."""
+    if m[0] + m[4] + m[8] > 0.0:
+        w = 0.5 * math.sqrt(1.0 + m[0] + m[4] + m[8])
+        x = 0.25 * (m[7] - m[5]) / w
+        y = 0.25 * (m[2] - m[6]) / w
+        z = 0.25 * (m[3] - m[1]) / w
+    elif m[0] > m[4] and m[0] > m[8]:
+        x = 0.5 * math.sqrt(1.0 + m[0] - m[4] - m[8])
+        w = 0.25 * (m[7] - m[5]) / x
+        y = 0.25 * (m[1] + m[3]) / x
+        z = 0.25 * (m[2] + m[6]) / x
+    elif m[4] > m[8]:
+        y = 0.5 * math.sqrt(1.0 - m[0] + m[4] - m[8])
+        w = 0.25 * (m[2] - m[6]) / y
+        x = 0.25 * (m[1] + m[3]) / y
+        z = 0.25 * (m[5] + m[7]) / y
+    else:
+        z = 0.5 * math.sqrt(1.0 - m[0] - m[4] + m[8])
+        w = 0.25 * (m[3] - m[1]) / z
+        x = 0.25 * (m[2] + m[6]) / z
+        y = 0.25 * (m[5] + m[7]) / z
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if norm < _MINVAL:
+        return 1.0, 0.0, 0.0, 0.0
+    inv = 1.0 / norm
+    return w * inv, x * inv, y * inv, z * inv
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pose_error(
+    p_d: np.ndarray, quat_d: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, error: np.ndarray
+) -> None:
+    r"""e = [p_d - p; φ] [m, rad] into ``error`` (Shape (6,)), φ the rotation vector of
+    :math:`q_d \otimes q^{-1}`: ``PoseVelocityTask.update_error_from_data``'s MuJoCo calls
+    (``mju_mat2Quat``, ``mju_negQuat``, ``mju_mulQuat``, ``mju_quat2Vel``) step for step.
+
+    Args:
+        p_d, quat_d: The target position [m] Shape (3,) and unit wxyz orientation Shape (4,).
+        xpos, xmat: The site's position [m] Shape (3,) and row-major rotation Shape (9,).
+    """
+    for i in range(3):
+        error[i] = p_d[i] - xpos[i]
+    w, x, y, z = _mat2quat(xmat)
+    x, y, z = -x, -y, -z  # the inverse of a unit quaternion
+    a0, a1, a2, a3 = quat_d[0], quat_d[1], quat_d[2], quat_d[3]
+    e0 = a0 * w - a1 * x - a2 * y - a3 * z
+    e1 = a0 * x + a1 * w + a2 * z - a3 * y
+    e2 = a0 * y - a1 * z + a2 * w + a3 * x
+    e3 = a0 * z + a1 * y - a2 * x + a3 * w
+    sin_half = math.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
+    if sin_half < _MINVAL:
+        ax, ay, az = 1.0, 0.0, 0.0
+    else:
+        inv = 1.0 / sin_half
+        ax, ay, az = e1 * inv, e2 * inv, e3 * inv
+    speed = 2.0 * math.atan2(sin_half, e0)
+    if speed > math.pi:
+        speed -= 2.0 * math.pi
+    error[3] = ax * speed
+    error[4] = ay * speed
+    error[5] = az * speed
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def assemble_qp(
     J: np.ndarray,
     jacr: np.ndarray,
+    p_d: np.ndarray,
+    quat_d: np.ndarray,
+    xpos: np.ndarray,
+    xmat: np.ndarray,
     error: np.ndarray,
     xdot_ff: np.ndarray,
     twist_d: np.ndarray,
@@ -69,13 +147,14 @@ def assemble_qp(
     ub: np.ndarray,
     work6: np.ndarray,
 ) -> tuple[float, float, bool]:
-    r"""The QP of one step from the site Jacobian and the pose error.
+    r"""The QP of one step from the site's pose and Jacobian.
 
     Args:
         J: Task Jacobian, Shape (6, 9); rows 0-2 hold the site's point Jacobian on entry,
             rows 3-5 are written (:math:`J_r^{-1}(\varphi)\,J_\omega`).
         jacr: The site's angular Jacobian (world frame), Shape (3, 9).
-        error: e = [p_d - p; φ] [m, rad], Shape (6,).
+        p_d, quat_d, xpos, xmat: The target and the site's pose (:func:`pose_error`).
+        error: Written: e = [p_d - p; φ] [m, rad], Shape (6,).
         xdot_ff: Written: [v_d; J_r^{-1}(φ)ᵀ ω_d], Shape (6,).
         twist_d: [v_d; ω_d] [m/s, rad/s], Shape (6,).
         q: Joint positions [m, rad], Shape (9,).
@@ -99,6 +178,7 @@ def assemble_qp(
     w0 = consts[50]
     k_min = consts[51]
     k_max = consts[52]
+    pose_error(p_d, quat_d, xpos, xmat, error)
 
     # J_r^{-1}(φ) (inverse_right_jacobian_so3) and the rotation rows, the feed-forward.
     x, y, z = error[3], error[4], error[5]
@@ -324,6 +404,10 @@ def warm_up() -> None:
     assemble_qp(
         J,
         np.zeros((3, _NV)),
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0, 0.0]),
+        np.zeros(3),
+        np.eye(3).ravel(),
         np.zeros(6),
         np.zeros(6),
         np.zeros(6),

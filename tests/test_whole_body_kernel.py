@@ -151,3 +151,29 @@ def test_warm_up_compiles_both_functions() -> None:
     controller calls them with (a changed argument list fails here, not in the bench)."""
     kernel.warm_up()
     assert kernel.assemble_qp.signatures and kernel.project_posture.signatures  # type: ignore[attr-defined]
+
+
+def test_the_pose_error_is_mujocos() -> None:
+    """``pose_error`` against MuJoCo's own calls (mat2Quat, negQuat, mulQuat, quat2Vel) on
+    random poses, targets at the pose itself, at its antipode and next to a half turn."""
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for i in range(3000):
+        q = rng.normal(size=4)
+        if i % 4 == 1:  # near a half turn: mat2Quat's other branches
+            q = np.array([1e-6, 1.0, 0.0, 0.0]) + rng.normal(size=4) * 1e-2
+        q /= np.linalg.norm(q)
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, q)
+        q_d = {0: q.copy(), 2: -q}.get(i % 5, rng.normal(size=4))
+        q_d /= np.linalg.norm(q_d)
+        p, p_d = rng.normal(size=3), rng.normal(size=3)
+        error = np.zeros(6)
+        kernel.pose_error(p_d, q_d, p, mat, error)
+        quat, inverse, product, rotvec = np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(3)
+        mujoco.mju_mat2Quat(quat, mat)
+        mujoco.mju_negQuat(inverse, quat)
+        mujoco.mju_mulQuat(product, q_d, inverse)
+        mujoco.mju_quat2Vel(rotvec, product, 1.0)
+        worst = max(worst, float(np.abs(error - np.concatenate([p_d - p, rotvec])).max()))
+    assert worst < 1e-12

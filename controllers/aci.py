@@ -320,17 +320,21 @@ class CollaborativeController:
         self, f: np.ndarray, vh: np.ndarray, dt: float, v: np.ndarray, a: np.ndarray,
         b: np.ndarray,
     ) -> Reference:  # fmt: skip
-        """:meth:`update`'s arithmetic in one call of :func:`.aci_kernel.controller_step`."""
+        """:meth:`update`'s arithmetic in one call of :func:`.aci_kernel.controller_step`;
+        the reference's vectors are views of the one new array it returns."""
         gen = self._gen
         wa, wh = gen.window_adm, gen.window_h
-        step = _compiled()
+        step = _KERNEL[0] if _KERNEL else _load_kernel()
         while True:
-            done, alpha, alpha_est, v_adm, v_h, v_d, p_d, twist = step(
+            done, alpha, alpha_est, out = step(
                 f, vh, dt, v, a, b, wa.buf, wa.ints, wa.floats, wh.buf, wh.ints, wh.floats,
                 self._consts, gen.p_d, gen.estimate, self._blend,
             )  # fmt: skip
             if done:
-                return Reference(alpha, alpha_est, v_adm, v_h, v_d, p_d, gen.quat_wxyz_d, twist)
+                return Reference(
+                    alpha, alpha_est, out[6:9], out[9:12], out[0:3], out[12:15],
+                    gen.quat_wxyz_d, out[0:6],
+                )  # fmt: skip
             gen.make_room()
 
 
@@ -344,10 +348,15 @@ def _vector3(x: npt.ArrayLike, name: str) -> np.ndarray:
     return arr
 
 
-def _compiled() -> Any:
-    """:func:`.aci_kernel.controller_step` (imported on first use: numba loads LLVM)."""
+_KERNEL: list[Any] = []
+""":func:`.aci_kernel.controller_step` once loaded (:func:`_load_kernel`)."""
+
+
+def _load_kernel() -> Any:
+    """Import the compiled step on first use (numba loads LLVM), keep it in :data:`_KERNEL`."""
     from .aci_kernel import controller_step
 
+    _KERNEL.append(controller_step)
     return controller_step
 
 

@@ -81,7 +81,7 @@ def _controller_step(
     p_d: np.ndarray,
     estimate: np.ndarray,
     blend: np.ndarray,
-) -> tuple[bool, float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[bool, float, float, np.ndarray]:
     """One control step of the collaborative controller, in the Python path's order.
 
     Args:
@@ -97,15 +97,19 @@ def _controller_step(
         blend: The switch blend's state (:func:`~.blend_alpha`), advanced in place.
 
     Returns:
-        ``(done, alpha, alpha_est, v_adm, v_h, v_d, p_d, twist_d)``, the vectors new arrays
-        (``twist_d`` = [v_d, 0, 0, 0], Shape (6,)); ``done`` False (and nothing changed) when
-        a window has no room for the sample: grow it and call again.
+        ``(done, alpha, alpha_est, out)``; ``out`` a new array, Shape (15,): ``twist_d`` =
+        [v_d, 0, 0, 0] (6), ``v_adm`` (3), ``v_h`` (3), ``p_d`` (3). ``done`` is
+        False (and nothing changed) when a window has no room for the sample: grow it and
+        call again.
     """
+    out = np.zeros(15)
     if ints_adm[1] >= buf_adm.shape[0] or ints_h[1] >= buf_h.shape[0]:
-        z = np.zeros(3)
-        return False, 0.0, 0.0, z, z, z, z, np.zeros(6)
+        return False, 0.0, 0.0, out
     _admittance_step(v, a, b, f)
-    v_adm = v.copy()
+    v_adm = out[6:9]
+    for i in range(3):
+        v_adm[i] = v[i]
+        out[9 + i] = v_h[i]
     _window_add(buf_adm, ints_adm, floats_adm, v_adm, dt)
     _window_trim(buf_adm, ints_adm, floats_adm)
     _window_recompute(buf_adm, ints_adm, floats_adm)
@@ -122,13 +126,13 @@ def _controller_step(
     estimate[1] = d_adm
     estimate[2] = d_h
     alpha = _blend_alpha(consts[3] * alpha_est, blend, dt, consts[4])
-    v_d = np.empty(3)
-    twist_d = np.zeros(6)
+    v_d = out[0:3]
     for i in range(3):
         v_d[i] = v_adm[i] + alpha * v_h[i]
-        twist_d[i] = v_d[i]
     _integrate_position(p_d, v_d, dt)
-    return True, alpha, alpha_est, v_adm, v_h.copy(), v_d, p_d.copy(), twist_d
+    for i in range(3):
+        out[12 + i] = p_d[i]
+    return True, alpha, alpha_est, out
 
 
 def _source_digest() -> str:

@@ -314,6 +314,12 @@ def validate_inputs(
 _F64 = np.dtype(np.float64)
 
 
+def _is_f64(dtype: np.dtype) -> bool:
+    """Whether ``dtype`` is float64: numpy's own instance is tested first (cheapest); arrays
+    made by compiled code (numba) carry an equal, other instance."""
+    return dtype is _F64 or dtype == _F64
+
+
 def _fast_inputs(
     q: npt.ArrayLike,
     p_world_d: npt.ArrayLike,
@@ -333,10 +339,10 @@ def _fast_inputs(
         and p_world_d.shape == (3,)
         and quat_wxyz_d.shape == (4,)
         and twist_d.shape == (6,)
-        and q.dtype is _F64
-        and p_world_d.dtype is _F64
-        and quat_wxyz_d.dtype is _F64
-        and twist_d.dtype is _F64
+        and _is_f64(q.dtype)
+        and _is_f64(p_world_d.dtype)
+        and _is_f64(quat_wxyz_d.dtype)
+        and _is_f64(twist_d.dtype)
         and type(dt) is float
         and 0.0 < dt < math.inf
     ):

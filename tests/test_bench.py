@@ -14,7 +14,11 @@ import pytest
 
 from cocarry.app.tools.bench.command import Bench
 from cocarry.app.tools.bench.config import SCHEMA_VERSION, TARGETS, BenchConfig
-from cocarry.app.tools.bench.interactive import bench_interactive, bench_interactive_twin
+from cocarry.app.tools.bench.interactive import (
+    bench_interactive,
+    bench_interactive_crowd,
+    bench_interactive_twin,
+)
 from cocarry.app.tools.bench.peer import MinkExamplePeer
 from cocarry.app.tools.bench.report import add_ratios_and_targets, format_report
 from cocarry.app.tools.bench.run import run_bench
@@ -59,7 +63,7 @@ def test_every_section_is_present_and_well_formed(report: dict) -> None:
     assert start["cli_help_over_bare_import"] == pytest.approx(
         start["cli_help_s"] / start["bare_import_s"]
     )
-    assert "interactive" not in report and "interactive_twin" not in report  # skipped at 0 s
+    assert not {"interactive", "interactive_crowd", "interactive_twin"} & set(report)  # 0 s
     keys = ("full", "mj_step", "qp", "whole_body", "aci", "wrench", "peer", "peer_plain")
     keys += ("mj_step_in_peer",)
     assert set(report["presets"]) == set(PRESET_NAMES)
@@ -193,31 +197,44 @@ def test_a_failed_presets_section_is_reported_not_raised() -> None:
     assert not any(t["name"].startswith("full") for t in report["targets"])
 
 
-@pytest.mark.parametrize("twin", [False, True], ids=["one_world", "twin"])
-def test_interactive_demo_steps_every_world_and_reports_its_cost(report: dict, twin: bool) -> None:
-    """The interactive sections on a real demo (runner, render, a client, a recording) for a
-    short wall time: every key is there, each world stepped every control step, and the twin
-    section's figures reach the targets and the table."""
+@pytest.mark.parametrize("kind", ["one_world", "crowd", "twin"])
+def test_interactive_demo_steps_every_world_and_reports_its_cost(report: dict, kind: str) -> None:
+    """The interactive sections on a real demo (runner, render, clients, a recording; rerun
+    serving too for the crowd) for a short wall time: every key is there, each world stepped
+    every control step, and the crowd's and the twin's figures reach the targets and the
+    table."""
     cfg = dataclasses.replace(TINY, interactive_s=1.0)
-    entry = (bench_interactive_twin if twin else bench_interactive)(cfg)
+    run = {"one_world": bench_interactive, "crowd": bench_interactive_crowd}
+    entry = run.get(kind, bench_interactive_twin)(cfg)
     keys = {"wall_s", "steps", "rtf", "control_rate_hz", "render_hz", "cpu_cores"}
-    keys |= {"writer_cpu_cores", "deadline_misses"}
+    keys |= {"writer_cpu_cores", "deadline_misses", "clients", "serve"}
+    twin = kind == "twin"
     assert keys | ({"twin", "twin_steps", "twin_errors"} if twin else set()) == set(entry)
+    assert (entry["clients"], entry["serve"]) == ((3, True) if kind == "crowd" else (1, False))
     assert entry["wall_s"] >= cfg.interactive_s and entry["steps"] > 0
     assert entry["rtf"] == pytest.approx(entry["steps"] * 0.002 / entry["wall_s"])
     assert entry["control_rate_hz"] == pytest.approx(entry["steps"] / entry["wall_s"])
     assert entry["render_hz"] > 0.0 and entry["cpu_cores"] >= entry["writer_cpu_cores"] >= 0.0
-    if not twin:
+    if kind == "one_world":
         return
-    assert entry["twin"] == "admittance"  # --twin's default: the other controller
-    assert entry["twin_steps"] == entry["steps"] and entry["twin_errors"] == 0
-    full: dict = {**report, "interactive_twin": entry}
+    key = "interactive_twin" if twin else "interactive_crowd"
+    full: dict = {**report, key: entry}
     add_ratios_and_targets(full)
     targets = {t["name"]: t for t in full["targets"]}
-    assert targets["interactive_twin.cpu_cores"]["value"] == entry["cpu_cores"]
-    assert targets["interactive_twin.cpu_cores"]["limit"] == TARGETS["twin_cpu_cores"]
-    assert targets["interactive_twin.rtf"]["kind"] == "min"
-    assert f"twin admittance stepped {entry['steps']} of {entry['steps']}" in format_report(full)
+    limit = TARGETS["twin_cpu_cores" if twin else "crowd_cpu_cores"]
+    assert targets[f"{key}.cpu_cores"]["value"] == entry["cpu_cores"]
+    assert targets[f"{key}.cpu_cores"]["limit"] == limit
+    assert targets[f"{key}.rtf"]["kind"] == "min"
+    if twin:
+        assert entry["twin"] == "admittance"  # --twin's default: the other controller
+        assert entry["twin_steps"] == entry["steps"] and entry["twin_errors"] == 0
+        assert f"twin admittance stepped {entry['steps']} of {entry['steps']}" in format_report(
+            full
+        )
+    else:
+        assert "interactive demo, 3 clients, rerun serving and recording: RTF" in format_report(
+            full
+        )
 
 
 def test_real_time_factors_step_the_sessions_in_alternating_turns(monkeypatch) -> None:

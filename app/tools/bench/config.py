@@ -19,12 +19,15 @@ TARGETS = {
     "telemetry_ratio": 0.10,
     "twin_cpu_cores": 1.5,
     "twin_rtf": 0.95,
+    "crowd_cpu_cores": 1.0,
+    "crowd_rtf": 0.95,
     "cli_help_over_bare_import": 2.5,
 }
 """The issues' targets: ratios and cores are upper bounds, real-time factors lower bounds
 (the speed issue: a step at most twice physics + QP and half mink's pipeline, RTF >= 15,
 >= 6 for a 40-segment rope; twin mode: both worlds in real time at 500 Hz, 1 client, rerun
-recording, <= 1.5 cores; ``cocarry --help`` at most 2.5 times a bare ``import mujoco,
+recording, <= 1.5 cores; the demo with three clients and rerun serving and recording in real
+time on <= 1 core; ``cocarry --help`` at most 2.5 times a bare ``import mujoco,
 numpy``)."""
 
 

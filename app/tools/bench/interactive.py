@@ -1,5 +1,7 @@
-"""The demo as a user runs it: real-time runner, 30 Hz render, one client, a rerun recording;
-in one world (:func:`bench_interactive`) or in twin mode (:func:`bench_interactive_twin`)."""
+"""The demo as a user runs it: real-time runner, 30 Hz render, websocket clients, rerun; in one
+world with one client and a recording (:func:`bench_interactive`), with three clients and
+rerun serving its web viewer and recording (:func:`bench_interactive_crowd`), or in twin mode
+(:func:`bench_interactive_twin`)."""
 
 from __future__ import annotations
 
@@ -20,12 +22,18 @@ from .clients import raw_clients
 from .config import BenchConfig
 from .motion import hand_target
 
-__all__ = ["bench_interactive", "bench_interactive_twin", "run_demo"]
+__all__ = ["bench_interactive", "bench_interactive_crowd", "bench_interactive_twin", "run_demo"]
 
 
 def bench_interactive(cfg: BenchConfig) -> dict[str, Any]:
     """The demo in one world for ``cfg.interactive_s`` of wall time (see :func:`run_demo`)."""
     return run_demo(cfg, twin=False)
+
+
+def bench_interactive_crowd(cfg: BenchConfig) -> dict[str, Any]:
+    """The demo in one world with three clients, rerun serving its web viewer and recording,
+    for ``cfg.interactive_s`` of wall time (see :func:`run_demo`)."""
+    return run_demo(cfg, twin=False, clients=3, serve=True)
 
 
 def bench_interactive_twin(cfg: BenchConfig) -> dict[str, Any]:
@@ -35,10 +43,11 @@ def bench_interactive_twin(cfg: BenchConfig) -> dict[str, Any]:
     return run_demo(cfg, twin=True)
 
 
-def run_demo(cfg: BenchConfig, twin: bool) -> dict[str, Any]:
-    """Run the demo (runner at 500 Hz, render thread with the ghost in twin mode, one raw
-    websocket client, telemetry recording every world) for ``cfg.interactive_s`` of wall
-    time, the hand following the scripted motion at the gizmo's 20 Hz.
+def run_demo(cfg: BenchConfig, twin: bool, clients: int = 1, serve: bool = False) -> dict[str, Any]:
+    """Run the demo (runner at 500 Hz, render thread with the ghost in twin mode, ``clients``
+    raw websocket clients, telemetry recording every world and, with ``serve``, serving
+    rerun's web viewer too) for ``cfg.interactive_s`` of wall time, the hand following the
+    scripted motion at the gizmo's 20 Hz.
 
     The runner is stopped for an instant at both ends of the measured window, so the step
     counts of both worlds are read between two control periods (exact, not off by one).
@@ -52,8 +61,10 @@ def run_demo(cfg: BenchConfig, twin: bool) -> dict[str, Any]:
         browser's stand-in) is not counted; ``writer_cpu_cores`` (that child's share);
         ``deadline_misses`` of the runner. In twin mode also ``twin`` (its label),
         ``twin_steps`` (rows the twin logged: its real steps, equal to ``steps``) and
-        ``twin_errors`` (failed twin steps, each recovered in the twin).
+        ``twin_errors`` (failed twin steps, each recovered in the twin). Always ``clients``
+        and ``serve``.
     """
+    from ...telemetry.params import TelemetryParams
     from ...telemetry.stream import Telemetry
     from ...web.demo import start_demo
 
@@ -65,13 +76,14 @@ def run_demo(cfg: BenchConfig, twin: bool) -> dict[str, Any]:
     try:
         pair, leader = demo.pair, demo.session
         wait_until(lambda: spec is None or pair.twin is not None, 30.0, "the twin to attach")
-        tel = Telemetry(leader, track_points=np.zeros((0, 3)))
+        live = TelemetryParams(live="serve") if serve else None
+        tel = Telemetry(leader, live, track_points=np.zeros((0, 3)))
         if spec is not None:
             tel.set_twin(pair.twin, spec.label)
         tel.start_recording(path=Path(tmp.name) / "bench.rrd")
         tel.start()
         writer = getattr(tel, "_writer", None)  # the recording's file writer process
-        with raw_clients(demo.server, 1):
+        with raw_clients(demo.server, clients):
             p0 = leader.latest().p_world_target
             demo.runner.stop()
             worlds = pair.sessions()
@@ -105,6 +117,8 @@ def run_demo(cfg: BenchConfig, twin: bool) -> dict[str, Any]:
         "cpu_cores": (cpu + writer_cpu) / wall,
         "writer_cpu_cores": writer_cpu / wall,
         "deadline_misses": int(misses),
+        "clients": clients,
+        "serve": serve,
     }
     if spec is not None:
         result.update(

@@ -102,6 +102,10 @@ def _targets(report: dict[str, Any], ratios: dict[str, dict[str, float]]) -> lis
     if "cli_help_over_bare_import" in startup:
         add("startup.cli_help_over_bare_import", startup["cli_help_over_bare_import"],
             TARGETS["cli_help_over_bare_import"], True)  # fmt: skip
+    crowd = report.get("interactive_crowd", {})
+    if "cpu_cores" in crowd:
+        add("interactive_crowd.cpu_cores", crowd["cpu_cores"], TARGETS["crowd_cpu_cores"], True)
+        add("interactive_crowd.rtf", crowd["rtf"], TARGETS["crowd_rtf"], False)
     twin = report.get("interactive_twin", {})
     if "cpu_cores" in twin:
         add("interactive_twin.cpu_cores", twin["cpu_cores"], TARGETS["twin_cpu_cores"], True)
@@ -250,6 +254,7 @@ def _section_lines(report: dict[str, Any]) -> list[str]:
         "render",
         "telemetry",
         "interactive",
+        "interactive_crowd",
         "interactive_twin",
     )
     for name in sections:
@@ -264,6 +269,7 @@ def _interactive_lines(report: dict[str, Any]) -> list[str]:
     lines = []
     for key, what in (
         ("interactive", "interactive demo (runner + 30 Hz render + 1 client + rerun recording)"),
+        ("interactive_crowd", "interactive demo, 3 clients, rerun serving and recording"),
         ("interactive_twin", "interactive demo, twin mode (both worlds stepped and recorded)"),
     ):
         entry = report.get(key, {})

@@ -75,6 +75,8 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
       ``render_hz``, ``cpu_cores`` (this process and the recording's file writer child),
       ``writer_cpu_cores``, ``deadline_misses``, ``steps``, ``wall_s``
       (:func:`~.interactive.run_demo`).
+    * ``interactive_crowd`` (full run only): the same with three clients and rerun serving
+      its web viewer and recording; also ``clients`` and ``serve``.
     * ``interactive_twin`` (full run only): the same in twin mode (leader ACI, twin
       admittance, both recorded), plus ``twin``, ``twin_steps`` (== ``steps``) and
       ``twin_errors``.
@@ -109,10 +111,12 @@ def run_bench(cfg: BenchConfig | None = None, log: Callable[[str], None] | None 
     _section(report, "render", sections.render)
     _section(report, "telemetry", sections.telemetry)
     if cfg.interactive_s > 0:
-        from .interactive import bench_interactive, bench_interactive_twin
+        from .interactive import bench_interactive, bench_interactive_crowd, bench_interactive_twin
 
         say("interactive demo")
         _section(report, "interactive", lambda: bench_interactive(cfg))
+        say("interactive demo, 3 clients, rerun serving and recording")
+        _section(report, "interactive_crowd", lambda: bench_interactive_crowd(cfg))
         say("interactive demo, twin mode")
         _section(report, "interactive_twin", lambda: bench_interactive_twin(cfg))
     add_ratios_and_targets(report)

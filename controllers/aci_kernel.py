@@ -8,21 +8,16 @@ functions of :mod:`.window`, :func:`~.adaptive_index`, :func:`~.blend_alpha`),
 compiled here, so the two paths cannot disagree on the law; they differ only where numba's
 floating point may (fused operations: ``tests/test_aci_kernel.py`` compares them).
 
-numba's cache checks only the file that defines a function, not the files of what it calls.
-:func:`controller_step`'s cache name therefore carries a digest of the composed functions'
-source: an edited rule compiles afresh instead of loading the old one.
+Its cache name carries a digest of the composed functions' source (:func:`.jit.cached`): an
+edited rule compiles afresh instead of loading the old one.
 """
 
 from __future__ import annotations
 
-import hashlib
-import inspect
-from typing import Any
-
 import numpy as np
-from numba import njit
 
 from .admittance import admittance_step
+from .jit import cached, leaf
 from .reference import adaptive_index, blend_alpha, displacement, integrate_position
 from .window import (
     SlidingWindowIntegral,
@@ -48,20 +43,15 @@ _LEAVES = (
 """The Python path's per-step functions :func:`controller_step` is composed of."""
 
 
-def _jit(fn: Any) -> Any:
-    """``fn`` compiled (no cache of its own: it is compiled into :func:`controller_step`)."""
-    return njit(nogil=True, error_model="numpy")(fn)
-
-
-_admittance_step = _jit(admittance_step)
-_window_add = _jit(window_add)
-_window_trim = _jit(window_trim)
-_window_recompute = _jit(window_recompute)
-_window_integral = _jit(window_integral)
-_displacement = _jit(displacement)
-_adaptive_index = _jit(adaptive_index)
-_integrate_position = _jit(integrate_position)
-_blend_alpha = _jit(blend_alpha)
+_admittance_step = leaf(admittance_step)
+_window_add = leaf(window_add)
+_window_trim = leaf(window_trim)
+_window_recompute = leaf(window_recompute)
+_window_integral = leaf(window_integral)
+_displacement = leaf(displacement)
+_adaptive_index = leaf(adaptive_index)
+_integrate_position = leaf(integrate_position)
+_blend_alpha = leaf(blend_alpha)
 
 
 def _controller_step(
@@ -135,16 +125,7 @@ def _controller_step(
     return True, alpha, alpha_est, out
 
 
-def _source_digest() -> str:
-    """A digest of the composed functions' source (and of this composition)."""
-    h = hashlib.sha256()
-    for fn in (*_LEAVES, _controller_step):
-        h.update(inspect.getsource(fn).encode())
-    return h.hexdigest()[:12]
-
-
-_controller_step.__qualname__ = f"controller_step_{_source_digest()}"
-controller_step = njit(cache=True, nogil=True, error_model="numpy")(_controller_step)
+controller_step = cached(_controller_step, _LEAVES)
 
 
 def warm_up() -> None:

@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from operator import truediv
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
+
+from .kernels import check_kernel
 
 __all__ = [
     "UR16E_MAX_JOINT_SPEED_RAD_S",
@@ -52,6 +53,7 @@ stopped for force; ``qp_failed``: stopping or stopped because the QP failed or i
 not finite; ``recovering``: ramping back up to the command after a released stop."""
 
 _STOP_STATES = ("protective_stop", "qp_failed")
+_PASSING_STATES = ("ok", "clamped")
 _ZERO9 = np.zeros(9)
 _ZERO9.flags.writeable = False
 
@@ -154,7 +156,11 @@ class SafetyMonitor:
         params: Limits.
     """
 
-    def __init__(self, params: SafetyParams | None = None) -> None:
+    def __init__(self, params: SafetyParams | None = None, kernel: str = "numba") -> None:
+        check_kernel(kernel)
+        self.kernel = kernel
+        """``numba``: the step with nothing to stop or release (``ok``/``clamped``, no trip)
+        runs in :func:`.safety_kernel.pass_command`; ``python``: all in Python."""
         self._params = SafetyParams() if params is None else params
         self._out = np.zeros(9)
         self._spare = np.zeros(9)  # filter_into's out for filter (which returns a copy)
@@ -167,7 +173,10 @@ class SafetyMonitor:
         p = self._params
         self._qmax = np.array(p.max_joint_speed_rad_s, dtype=float)
         self._amax = np.array(p.stop_decel_joint_rad_s2, dtype=float)
-        self._qmax_list = [float(v) for v in self._qmax]
+        self._limits = np.array(
+            [p.max_base_speed_m_s, p.max_base_yaw_rate_rad_s, *p.max_joint_speed_rad_s]  # type: ignore[misc]
+        )
+        """What :func:`clamp_scale` reads: base speed [m/s], yaw rate [rad/s], 6 joints [rad/s]."""
 
     @property
     def params(self) -> SafetyParams:
@@ -206,34 +215,24 @@ class SafetyMonitor:
         self._clear_s = 0.0
 
     # ------------------------------------------------------------------ helpers
-    def _clamp(self, cmd: np.ndarray, c: list[float] | None = None) -> tuple[np.ndarray, str]:
-        """Uniformly scaled command within all speed limits, and why it was scaled.
-
-        ``c`` is ``cmd.tolist()`` when the caller has it (the scalar work runs on floats).
-        """
-        p = self._params
-        c = cmd.tolist() if c is None else c
-        assert c is not None
-        s = 1.0
-        why = ""
-        vb = math.hypot(c[0], c[1])
-        if vb > p.max_base_speed_m_s:
-            s = p.max_base_speed_m_s / vb
-            why = f"base speed {vb:.3g} m/s > {p.max_base_speed_m_s:.3g} m/s"
-        wb = abs(c[2])
-        if wb * s > p.max_base_yaw_rate_rad_s:
-            s = p.max_base_yaw_rate_rad_s / wb
-            why = f"base yaw rate {wb:.3g} rad/s > {p.max_base_yaw_rate_rad_s:.3g} rad/s"
-        # The largest |q̇_j| / q̇_max,j (the first one on a tie, as argmax; c is finite).
-        ratios = list(map(truediv, map(abs, c[3:]), self._qmax_list))
-        r_max = max(ratios)
-        if r_max * s > 1.0:
-            j = ratios.index(r_max)
-            s = 1.0 / r_max
-            why = f"arm joint {j + 1} speed {abs(c[3 + j]):.3g} rad/s > {self._qmax[j]:.4g}"
+    def _clamp(self, cmd: np.ndarray) -> tuple[np.ndarray, str]:
+        """Uniformly scaled command within all speed limits, and why it was scaled."""
+        s, which, speed = clamp_scale(cmd, self._limits)
         if s < 1.0:
-            return cmd * s, f"{why}: command scaled by {s:.3f}"
+            return cmd * s, self._clamp_reason(s, which, speed)
         return cmd, ""
+
+    def _clamp_reason(self, s: float, which: int, speed: float) -> str:
+        """Why :func:`clamp_scale` scaled the command by ``s`` (``which`` limit, at ``speed``)."""
+        p = self._params
+        if which == 1:
+            why = f"base speed {speed:.3g} m/s > {p.max_base_speed_m_s:.3g} m/s"
+        elif which == 2:
+            why = f"base yaw rate {speed:.3g} rad/s > {p.max_base_yaw_rate_rad_s:.3g} rad/s"
+        else:
+            j = which - 3
+            why = f"arm joint {j + 1} speed {speed:.3g} rad/s > {self._qmax[j]:.4g}"
+        return f"{why}: command scaled by {s:.3f}"
 
     def _approach(self, target: np.ndarray, dt: float) -> bool:
         """Move the output towards ``target`` along the segment, per-group rate bounded.
@@ -295,6 +294,16 @@ class SafetyMonitor:
             raise ValueError(f"qdot_cmd must have shape (9,), got {cmd.shape}")
         p = self._params
         force = float(force_norm_n)
+        if self.kernel == "numba" and self._state in _PASSING_STATES:
+            step = _KERNEL[0] if _KERNEL else _load_kernel()
+            passed, s, which, speed = step(
+                cmd, force, qp_ok, self._limits, p.max_force_n, self._out
+            )
+            if passed:
+                self._state = "clamped" if s < 1.0 else "ok"
+                self._reason = self._clamp_reason(s, which, speed) if s < 1.0 else ""
+                out[:] = self._out
+                return self._state
         c = cmd.tolist()
         # A sum of floats is finite iff all are (short of an overflow past 1e308: not a sane
         # command either).
@@ -330,7 +339,7 @@ class SafetyMonitor:
             self._state = "recovering"
             self._reason = f"released after {self._clear_s:.2f} s below {p.release_force_n} N"
 
-        target, clamp_why = self._clamp(cmd, c)
+        target, clamp_why = self._clamp(cmd)
         if self._state == "recovering":
             if not self._approach(target, dt):
                 out[:] = self._out
@@ -346,3 +355,37 @@ class SafetyMonitor:
     def reason(self) -> str:
         """Why the state after the last call is not ``ok`` (empty when ``ok``)."""
         return self._reason
+
+
+def clamp_scale(c: np.ndarray, limits: np.ndarray) -> tuple[float, int, float]:
+    """The one factor s <= 1 that brings the command ``c`` (Shape (9,), finite) within every
+    speed limit (``limits``: base speed [m/s], yaw rate [rad/s], 6 joints [rad/s]), the limit
+    that set it (0 none, 1 base speed, 2 yaw rate, 3 + j arm joint j; the last one that
+    bound, the first joint on a tie) and that limit's speed in ``c``."""
+    s, which, speed = 1.0, 0, 0.0
+    vb = math.sqrt(c[0] * c[0] + c[1] * c[1])  # (not hypot: numba's and CPython's differ by an ulp)
+    if vb > limits[0]:
+        s, which, speed = limits[0] / vb, 1, vb
+    wb = abs(c[2])
+    if wb * s > limits[1]:
+        s, which, speed = limits[1] / wb, 2, wb
+    r_max, j_max = -1.0, 0
+    for j in range(6):
+        r = abs(c[3 + j]) / limits[2 + j]
+        if r > r_max:
+            r_max, j_max = r, j
+    if r_max * s > 1.0:
+        s, which, speed = 1.0 / r_max, 3 + j_max, abs(c[3 + j_max])
+    return s, which, speed
+
+
+_KERNEL: list[Any] = []
+""":func:`.safety_kernel.pass_command` once loaded (:func:`_load_kernel`)."""
+
+
+def _load_kernel() -> Any:
+    """Import the compiled step on first use (numba loads LLVM), keep it in :data:`_KERNEL`."""
+    from .safety_kernel import pass_command
+
+    _KERNEL.append(pass_command)
+    return pass_command

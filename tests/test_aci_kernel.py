@@ -9,7 +9,7 @@ import inspect
 import numpy as np
 import pytest
 
-from cocarry.controllers import aci_kernel
+from cocarry.controllers import aci_kernel, jit
 from cocarry.controllers.aci import CollaborativeController, make_controller, switch_controller
 from cocarry.controllers.reference import adaptive_index
 
@@ -86,16 +86,17 @@ def test_the_compiled_rule_is_the_python_rule() -> None:
 def test_the_cache_name_follows_the_composed_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """numba's cache checks only the kernel's own file: its name carries a digest of every
     function composed into it, so an edited rule is compiled afresh."""
-    name = aci_kernel.controller_step.py_func.__qualname__
-    assert name == f"controller_step_{aci_kernel._source_digest()}"
+    step = aci_kernel.controller_step.py_func
+    name = step.__qualname__
+    assert name == f"controller_step_{jit.source_digest([*aci_kernel._LEAVES, step])}"
     original = inspect.getsource
 
     def edited(fn: object) -> str:
         text = original(fn)  # type: ignore[arg-type]
         return text + "# edited\n" if fn is adaptive_index else text
 
-    monkeypatch.setattr(aci_kernel.inspect, "getsource", edited)
-    assert aci_kernel._source_digest() != name.removeprefix("controller_step_")
+    monkeypatch.setattr(jit.inspect, "getsource", edited)
+    assert jit.source_digest([*aci_kernel._LEAVES, step]) != name.removeprefix("controller_step_")
 
 
 def test_warm_up_compiles_the_signature_the_controller_uses() -> None:

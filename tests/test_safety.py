@@ -243,3 +243,29 @@ def test_ur16e_defaults() -> None:
         tuple(math.radians(d) for d in (120, 120, 180, 180, 180, 180)), abs=1e-3
     )
     assert P.max_force_n == 150.0 and P.release_force_n < P.max_force_n
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_both_kernels_make_the_same_commands_states_and_reasons(seed: int) -> None:
+    """Random commands (some beyond each limit), forces that trip and release, failed QPs and
+    non-finite commands: the compiled usual step and the Python path agree bit for bit, in
+    the output, the state and the reason, every step."""
+    rng = np.random.default_rng(seed)
+    monitors = [SafetyMonitor(kernel="numba"), SafetyMonitor(kernel="python")]
+    states = set()
+    for k in range(3000):
+        cmd = rng.normal(0.0, [0.6, 0.6, 1.0, 1.5, 1.5, 2.0, 2.0, 2.0, 2.0])
+        force = 200.0 if 1000 <= k < 1050 else abs(rng.normal(20.0, 10.0))
+        qp_ok = not (2000 <= k < 2010)
+        if k == 2500:
+            cmd[4] = math.nan
+        outs = []
+        for m in monitors:
+            out = np.zeros(9)
+            state = m.filter_into(cmd, force, qp_ok, 0.002, out)
+            outs.append((out, state, m.reason))
+        (a, state_a, why_a), (b, state_b, why_b) = outs
+        np.testing.assert_array_equal(a, b)
+        assert (state_a, why_a) == (state_b, why_b), k
+        states.add(state_a)
+    assert states == {"ok", "clamped", "protective_stop", "qp_failed", "recovering"}

@@ -140,7 +140,7 @@ class Session:
         """The control laws with the start parameters (constructor, :meth:`_restore_start`)."""
         p = self.params
         self.wbc = WholeBodyController(self.robot_model, self._q_def, p.whole_body, p.kernel)
-        self.safety = SafetyMonitor(p.safety)
+        self.safety = SafetyMonitor(p.safety, p.kernel)
         self.mocap = MocapSensor(p.mocap)
         self.controller: CollaborativeController = make_controller(
             p.controller, p.controllers, p.control_dt_s, p.kernel

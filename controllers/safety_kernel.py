@@ -2,7 +2,7 @@
 
 :meth:`~.safety.SafetyMonitor.filter_into` with ``kernel="numba"``, in the states that pass
 the command on (``ok``, ``clamped``), calls :func:`pass_command`: the trip tests and the
-uniform clamp (:func:`~.safety.clamp_scale`, the very function the Python path runs). A step
+uniform clamp (:func:`~.clamp.clamp_scale`, the very function the Python path runs). A step
 that trips (force, QP, a non-finite command) changes nothing here and goes on in Python, as
 do the stop, the release and the recovery.
 """
@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
+from .clamp import clamp_scale
 from .jit import cached, leaf
-from .safety import clamp_scale
 
 __all__ = ["pass_command", "warm_up"]
 
@@ -35,7 +35,7 @@ def _pass_command(
     Returns:
         ``(passed, s, which, speed)``: ``passed`` False (``out`` untouched) when |F_H| is not
         finite or above ``max_force_n`` [N], the QP failed or the command is not finite; else
-        :func:`~.safety.clamp_scale`'s factor, limit and speed.
+        :func:`~.clamp.clamp_scale`'s factor, limit and speed.
     """
     total = 0.0
     for i in range(9):

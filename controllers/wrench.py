@@ -22,15 +22,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from .kernels import check_kernel
+from .wrench_step import force_step
 
 __all__ = [
     "GRAVITY_M_S2",
     "WrenchParams",
     "WrenchPipeline",
     "apply_deadband",
+    "force_step",
     "lowpass_coefficient",
 ]
 
@@ -164,7 +169,13 @@ class WrenchPipeline:
         dt: Sample period [s], > 0 (0.002 at the 500 Hz control rate).
     """
 
-    def __init__(self, params: WrenchParams | None = None, dt: float = 0.002) -> None:
+    def __init__(
+        self, params: WrenchParams | None = None, dt: float = 0.002, kernel: str = "numba"
+    ) -> None:
+        check_kernel(kernel)
+        self.kernel = kernel
+        """``numba``: the per-step force (:meth:`update` without a torque) in
+        :mod:`.wrench_kernel`; ``python``: :func:`force_step` as Python. Bit for bit alike."""
         self._params = WrenchParams() if params is None else params
         self._dt = float(dt)
         self._a = lowpass_coefficient(self._params.cutoff_hz, self._dt)
@@ -367,29 +378,22 @@ class WrenchPipeline:
         return self._f_out.copy()
 
     def _update_force(self, f_site: np.ndarray, R_world_site: np.ndarray) -> np.ndarray:
-        """:meth:`update` without a torque, on Python floats (the per-step case: a dozen numpy
-        calls on 3-vectors cost more than the arithmetic). Same operations, same order."""
-        fx, fy, fz = f_site.tolist()
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_world_site.ravel().tolist()
-        b0, b1, b2 = self._f0.tolist()
-        y0, y1, y2 = self._f_filt.tolist()
-        a = self._a
-        # -(R f + m g - F_0), then the low-pass y += a (x - y).
-        x0 = b0 - (r0 * fx + r1 * fy + r2 * fz)
-        x1 = b1 - (r3 * fx + r4 * fy + r5 * fz)
-        x2 = b2 - ((r6 * fx + r7 * fy + r8 * fz) - self._params.hand_mass_kg * GRAVITY_M_S2)
-        y0 += (x0 - y0) * a
-        y1 += (x1 - y1) * a
-        y2 += (x2 - y2) * a
-        filt = self._f_filt
-        filt[0], filt[1], filt[2] = y0, y1, y2
-        # Norm dead-band (apply_deadband).
-        norm = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
-        deadband = self._params.deadband_n
-        if norm <= deadband:
-            out = (0.0, 0.0, 0.0)
-        else:
-            g = (norm - deadband) / norm
-            out = (y0 * g, y1 * g, y2 * g)
-        self._f_out[:] = out
-        return np.array(out)
+        """:meth:`update` without a torque, one :func:`force_step` (the per-step case)."""
+        R = R_world_site if R_world_site.ndim == 1 else R_world_site.reshape(9)
+        weight_n = self._params.hand_mass_kg * GRAVITY_M_S2
+        step = force_step if self.kernel == "python" else _KERNEL[0] if _KERNEL else _load_kernel()
+        step(f_site, R, self._f0, self._f_filt, self._a, weight_n, self._params.deadband_n,
+             self._f_out)  # fmt: skip
+        return self._f_out.copy()
+
+
+_KERNEL: list[Any] = []
+""":func:`.wrench_kernel.force_step` once loaded (:func:`_load_kernel`)."""
+
+
+def _load_kernel() -> Any:
+    """Import the compiled step on first use (numba loads LLVM), keep it in :data:`_KERNEL`."""
+    from .wrench_kernel import force_step as compiled
+
+    _KERNEL.append(compiled)
+    return compiled

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -227,3 +228,21 @@ def test_set_params_keeps_the_bias() -> None:
 def test_params_are_validated(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         WrenchParams(**kwargs)
+
+
+def test_both_kernels_give_the_same_force_bit_for_bit() -> None:
+    """The per-step force compiled and as Python: random readings and rotations, a hand
+    weight, readings inside and outside the dead-band, a (3, 3) rotation too."""
+    rng = np.random.default_rng(5)
+    params = WrenchParams(hand_mass_kg=0.8, deadband_n=1.0)
+    pipes = [WrenchPipeline(params, 0.002, kernel=k) for k in ("numba", "python")]
+    for pipe in pipes:
+        pipe.tare(np.array([0.0, 0.0, -9.0]), np.eye(3))
+    for k in range(2000):
+        q = rng.normal(size=4)
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, q / np.linalg.norm(q))
+        f = rng.normal(0.0, 3.0 if k % 3 else 0.2, 3)
+        a, b = (p.update(f, R if k % 5 else R.reshape(3, 3)) for p in pipes)
+        np.testing.assert_array_equal(a, b)
+    assert np.any(a != 0.0)

@@ -145,7 +145,7 @@ class Session:
         self.controller: CollaborativeController = make_controller(
             p.controller, p.controllers, p.control_dt_s, p.kernel
         )
-        self.wrench = WrenchPipeline(p.wrench, p.control_dt_s)
+        self.wrench = WrenchPipeline(p.wrench, p.control_dt_s, p.kernel)
 
     def _restore_start(self) -> None:
         """Rebuild the world and the control laws from :attr:`params` (the last resort when a

@@ -27,14 +27,14 @@ BARE_IMPORT = "import mujoco, numpy"
 """The baseline: what every cocarry process imports anyway."""
 
 KERNEL_WARM_UP = (
-    "from cocarry.controllers import aci_kernel, safety_kernel, whole_body_kernel; "
-    "from cocarry.app.core import step_kernel; "
-    "aci_kernel.warm_up(); whole_body_kernel.warm_up(); safety_kernel.warm_up(); "
-    "step_kernel.warm_up()"
+    "from cocarry.controllers import aci_kernel, safety_kernel, whole_body_kernel, "
+    "wrench_kernel; from cocarry.app.core import step_kernel; "
+    "wrench_kernel.warm_up(); aci_kernel.warm_up(); whole_body_kernel.warm_up(); "
+    "safety_kernel.warm_up(); step_kernel.warm_up()"
 )
-"""Compiles (empty cache) or loads (cached) every compiled function of the step: the
-collaborative controller's, the whole-body QP's, the safety monitor's and the session's
-bookkeeping."""
+"""Compiles (empty cache) or loads (cached) every compiled function of the step: the wrench
+pipeline's, the collaborative controller's, the whole-body QP's, the safety monitor's and the
+session's bookkeeping."""
 
 
 def cli_command(*args: str) -> list[str]:

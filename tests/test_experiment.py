@@ -338,3 +338,21 @@ def test_path_player_polled_slowly_plays_the_whole_path() -> None:
     assert list(np.unique(task)) == [1, 2, 3, 4, 5] and np.all(np.diff(task) >= 0)
     assert np.all(lab[: round(1.0 / 0.002) - 10] == 0)  # the pre-roll
     np.testing.assert_allclose(player.waypoints()[-1], player.waypoints()[2])
+
+
+def test_trial_csv_files_are_what_savetxt_writes(tmp_path: Path) -> None:
+    """The trial files' writer gives ``np.savetxt``'s bytes (header, ``%.10g``, ``%d`` for the
+    interval, NaN, signed zero, tiny and huge values), without its per-row overhead."""
+    from cocarry.app.experiment.files import _write_csv
+
+    rng = np.random.default_rng(0)
+    columns = ["t", "interval", "x", "y"]
+    data = rng.normal(size=(300, 4)) * 1e3
+    data[:, 1] = rng.integers(0, 6, 300)
+    data[3, 2], data[4, 3], data[5, 0], data[6, 2] = np.nan, -0.0, 1e-300, 1e300
+    fmt = ["%d" if c == "interval" else "%.10g" for c in columns]
+    for rows in (data, data[:0]):
+        _write_csv(tmp_path / "ours.csv", columns, rows)
+        np.savetxt(tmp_path / "numpy.csv", rows, fmt=fmt, delimiter=",",
+                   header=",".join(columns), comments="")  # fmt: skip
+        assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "numpy.csv").read_bytes()

@@ -114,5 +114,8 @@ class StepLog:
             n = end - start
             if n <= 0:
                 return np.zeros((0, len(CHANNELS))), end
+            first = start % self._capacity
+            if first + n <= self._capacity:  # no wrap: one slice (a copy)
+                return self._buf[first : first + n].copy(), end
             idx = np.arange(start, end) % self._capacity
-            return self._buf[idx].copy(), end
+            return self._buf[idx], end

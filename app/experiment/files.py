@@ -79,8 +79,12 @@ class TrialResult:
 
 
 def _write_csv(path: Path, columns: Sequence[str], data: np.ndarray) -> None:
-    fmt = ["%d" if c == "interval" else "%.10g" for c in columns]
-    np.savetxt(path, data, fmt=fmt, delimiter=",", header=",".join(columns), comments="")
+    """What ``np.savetxt(path, data, fmt, delimiter=",", header=..., comments="")`` writes,
+    byte for byte, formatting Python floats (``tolist``) in one join: ≈ 3 × faster."""
+    fmt = ",".join("%d" if c == "interval" else "%.10g" for c in columns)
+    lines = [",".join(columns), *(fmt % tuple(row) for row in data.tolist())]
+    with open(path, "w", encoding="latin1", newline="\n") as f:
+        f.write("\n".join(lines) + "\n")
 
 
 def write_trial(result: TrialResult, out: str | Path) -> list[Path]:

@@ -22,6 +22,10 @@ __all__ = ["PathPlayer"]
 _C = COLUMN
 _MR = slice(_C["marker_robot_x"], _C["marker_robot_z"] + 1)
 _MH = slice(_C["marker_human_x"], _C["marker_human_z"] + 1)
+_MARKERS = slice(_MR.start, _MH.stop)
+"""Both markers, robot's then human's (adjacent channels)."""
+if _MR.stop != _MH.start:
+    raise RuntimeError("the step log's marker channels must be adjacent (robot's, human's)")
 
 
 class PathPlayer:
@@ -69,7 +73,7 @@ class PathPlayer:
         self.keep_rows = keep_rows
         self._seq = session.log.count
         self._blocks: list[np.ndarray] = []
-        self._label_blocks: list[np.ndarray] = []
+        self._labels: list[int] = []  # one per row read
         self._label = 0
         self._target = self.start_m.copy()
         self._t_begin: float | None = None
@@ -104,10 +108,10 @@ class PathPlayer:
         """Keep the new rows with the current label; the human sees them once the task runs."""
         if self.keep_rows:
             self._blocks.append(rows)
-            self._label_blocks.append(np.full(len(rows), self._label, dtype=np.int8))
+            self._labels += [self._label] * len(rows)
         if self.human.phase != "ready":
             for r in rows:
-                self.human.observe(r[_MR], r[_MH])
+                self.human.observe_markers(r[_MARKERS])
 
     def _begin_preroll(self, t_s: float) -> None:
         """At the first poll: apply the subject's arm impedance and re-tare (``set_arm``)."""
@@ -141,6 +145,4 @@ class PathPlayer:
 
     def labels(self) -> np.ndarray:
         """Interval label of each row read so far, Shape (n,)."""
-        if not self._label_blocks:
-            return np.zeros(0, dtype=np.int8)
-        return np.concatenate(self._label_blocks)
+        return np.array(self._labels, dtype=np.int8)

@@ -116,7 +116,12 @@ class VirtualHuman:
     # ----------------------------------------------------------------- perception
     def observe(self, marker_robot: np.ndarray, marker_human: np.ndarray) -> None:
         """Marker positions [m], Shape (3,) each, after a step (perceived ``reaction_s`` late)."""
-        self._obs.append(np.concatenate([marker_robot, marker_human]))
+        self.observe_markers(np.concatenate([marker_robot, marker_human]))
+
+    def observe_markers(self, markers: np.ndarray) -> None:
+        """:meth:`observe` with both markers in one array [m], Shape (6,), robot's first (kept
+        as it is: pass an array nobody changes, e.g. a step log row's slice)."""
+        self._obs.append(markers)
         if len(self._obs) > self._delay_n + 2:
             del self._obs[0]
 

@@ -43,7 +43,10 @@ class SetHandTarget:
     @staticmethod
     def of(p: np.ndarray | list[float] | tuple[float, ...]) -> SetHandTarget:
         """Build from any 3-sequence."""
-        x, y, z = (float(v) for v in p)
+        if type(p) is np.ndarray and p.dtype == np.float64 and p.shape == (3,):
+            x, y, z = p.tolist()  # (the per-step case: floats already)
+        else:
+            x, y, z = (float(v) for v in p)
         return SetHandTarget((x, y, z))
 
 

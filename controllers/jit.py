@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import types
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -37,7 +38,12 @@ def source_digest(functions: Sequence[Callable[..., Any]]) -> str:
     return h.hexdigest()[:12]
 
 
-def cached(fn: Callable[..., Any], leaves: Sequence[Callable[..., Any]]) -> Any:
-    """``fn`` compiled and cached on disk under ``<name>_<digest of fn and leaves>``."""
-    fn.__qualname__ = f"{fn.__name__.lstrip('_')}_{source_digest([*leaves, fn])}"
-    return njit(cache=True, **_OPTIONS)(fn)
+def cached(fn: Callable[..., Any], leaves: Sequence[Callable[..., Any]] = ()) -> Any:
+    """``fn`` compiled and cached on disk under ``<name>_<digest of fn and leaves>`` (a copy of
+    ``fn`` carries the name: ``fn`` itself, maybe the Python path's, is left as it is)."""
+    name = f"{fn.__name__.lstrip('_')}_{source_digest([*leaves, fn])}"
+    named = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    named.__qualname__ = name
+    named.__module__ = fn.__module__
+    named.__doc__ = fn.__doc__
+    return njit(cache=True, **_OPTIONS)(named)

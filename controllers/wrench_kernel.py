@@ -5,29 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import cached, leaf
+from .jit import cached
 from .wrench_step import force_step as _force_step
 
 __all__ = ["force_step", "warm_up"]
 
-_leaf = leaf(_force_step)
-
-
-def _compiled_force_step(
-    f_site: np.ndarray,
-    R_world_site: np.ndarray,
-    f0: np.ndarray,
-    f_filt: np.ndarray,
-    a: float,
-    weight_n: float,
-    deadband_n: float,
-    out: np.ndarray,
-) -> None:
-    """:func:`~.wrench_step.force_step` (the compiled entry point)."""
-    _leaf(f_site, R_world_site, f0, f_filt, a, weight_n, deadband_n, out)
-
-
-force_step = cached(_compiled_force_step, (_force_step,))
+force_step = cached(_force_step)
 
 
 def warm_up() -> None:

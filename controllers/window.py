@@ -34,7 +34,8 @@ def window_add(
     buf: np.ndarray, ints: np.ndarray, floats: np.ndarray, v: np.ndarray, dt: float
 ) -> None:
     """Append the sample ``v`` (Shape (dim,)) held over ``dt`` [s]; the ring must have room
-    (``ints[1] < len(buf)``). Then :func:`window_trim` and :func:`window_recompute`."""
+    (``ints[1] < len(buf)``). The caller runs :func:`window_trim` and
+    :func:`window_recompute` next (:meth:`SlidingWindowIntegral.push`)."""
     dim = buf.shape[1] - 1
     cap = buf.shape[0]
     i = ints[_HEAD] + ints[_COUNT]

@@ -44,7 +44,9 @@ __all__ = [
 class Reference(NamedTuple):
     """What a collaborative controller sends to the whole-body controller each step.
 
-    All arrays are new arrays owned by the caller, except ``quat_wxyz_d`` (read-only, shared).
+    All arrays are new each step and the caller's, except ``quat_wxyz_d`` (read-only, shared);
+    the compiled path's are views of one array (``v_d`` is ``twist_d[:3]``): read them, or copy
+    one before changing it.
 
     Attributes:
         alpha: Weight of v_h actually used in v_d [-] in [0, 1] (0 for the baseline).

@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from .pose_task import PoseVelocityTask
 from .whole_body import (
-    PoseVelocityTask,
     WholeBodyResult,
     arm_manipulability,
     check_robot_model,

@@ -7,12 +7,11 @@ peer (:mod:`.whole_body_mink`).
 
 from __future__ import annotations
 
-import math
-
 import mink
 import mujoco
 import numpy as np
 
+from .so3 import inverse_right_jacobian_into
 from .whole_body_params import ROBOT_DOF, WholeBodyParams
 
 __all__ = ["PoseVelocityTask", "inverse_right_jacobian_so3"]
@@ -33,23 +32,7 @@ def inverse_right_jacobian_so3(phi: np.ndarray, out: np.ndarray | None = None) -
     """
     res = np.empty((3, 3)) if out is None else out
     x, y, z = phi.tolist() if isinstance(phi, np.ndarray) else (float(v) for v in phi)
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-8:
-        c = 1.0 / 12.0 + theta2 / 720.0
-    else:
-        theta = math.sqrt(theta2)
-        # (1 + cos θ) / (2 θ sin θ) = 1 / (2 θ tan(θ/2)), finite up to θ = π.
-        c = 1.0 / theta2 - 1.0 / (2.0 * theta * math.tan(0.5 * theta))
-    # I + S/2 + c S², S = [phi]x, S² = phi phiᵀ - θ² I.
-    res[0, 0] = 1.0 + c * (x * x - theta2)
-    res[1, 1] = 1.0 + c * (y * y - theta2)
-    res[2, 2] = 1.0 + c * (z * z - theta2)
-    res[0, 1] = -0.5 * z + c * x * y
-    res[1, 0] = 0.5 * z + c * x * y
-    res[0, 2] = 0.5 * y + c * x * z
-    res[2, 0] = -0.5 * y + c * x * z
-    res[1, 2] = -0.5 * x + c * y * z
-    res[2, 1] = 0.5 * x + c * y * z
+    inverse_right_jacobian_into(x, y, z, res)
     return res
 
 

@@ -25,6 +25,9 @@ import math
 import numpy as np
 from numba import njit
 
+from .jit import cached, leaf
+from .so3 import inverse_right_jacobian_into
+
 __all__ = [
     "DT_INDEX",
     "assemble_qp",
@@ -39,6 +42,8 @@ _MINVAL = 1e-15
 """MuJoCo's ``mjMINVAL``: a norm below it counts as zero."""
 DT_INDEX = 48
 """Where the control period dt [s] sits in :func:`pack_constants`'s array (set per step)."""
+
+_inverse_right_jacobian = leaf(inverse_right_jacobian_into)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -128,8 +133,7 @@ def pose_error(
     error[5] = az * speed
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def assemble_qp(
+def _assemble_qp(
     J: np.ndarray,
     jacr: np.ndarray,
     p_d: np.ndarray,
@@ -180,24 +184,10 @@ def assemble_qp(
     k_max = consts[52]
     pose_error(p_d, quat_d, xpos, xmat, error)
 
-    # J_r^{-1}(φ) (inverse_right_jacobian_so3) and the rotation rows, the feed-forward.
-    x, y, z = error[3], error[4], error[5]
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-8:
-        c = 1.0 / 12.0 + theta2 / 720.0
-    else:
-        theta = math.sqrt(theta2)
-        c = 1.0 / theta2 - 1.0 / (2.0 * theta * math.tan(0.5 * theta))
+    # J_r^{-1}(φ) (the Python path's function, compiled) and the rotation rows, the
+    # feed-forward.
     R = work6[:3, :3]
-    R[0, 0] = 1.0 + c * (x * x - theta2)
-    R[1, 1] = 1.0 + c * (y * y - theta2)
-    R[2, 2] = 1.0 + c * (z * z - theta2)
-    R[0, 1] = -0.5 * z + c * x * y
-    R[1, 0] = 0.5 * z + c * x * y
-    R[0, 2] = 0.5 * y + c * x * z
-    R[2, 0] = -0.5 * y + c * x * z
-    R[1, 2] = -0.5 * x + c * y * z
-    R[2, 1] = 0.5 * x + c * y * z
+    _inverse_right_jacobian(error[3], error[4], error[5], R)
     for i in range(3):
         for j in range(_NV):
             J[3 + i, j] = R[i, 0] * jacr[0, j] + R[i, 1] * jacr[1, j] + R[i, 2] * jacr[2, j]
@@ -252,6 +242,9 @@ def assemble_qp(
         if lo > hi:
             feasible = False
     return w, k, feasible
+
+
+assemble_qp = cached(_assemble_qp, (inverse_right_jacobian_into,))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
